@@ -1,0 +1,55 @@
+"""``gsl bench TARGET``: run one benchmark of gsl_mujoco.benchmarks and print (and store) its JSON."""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+NAME = "bench"
+HELP = "run a benchmark (plume, env, autonomy, rollout, ...) and print its JSON"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from .. import benchmarks
+    from ..cli import discover
+
+    sub = parser.add_subparsers(dest="target", metavar="TARGET", required=True)
+    for module in discover(benchmarks):
+        p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP,
+                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        p.add_argument("--json", type=Path, default=None, help="also write the JSON to this file")
+        module.add_arguments(p)
+        p.set_defaults(_bench=module.run)
+
+
+def machine_info() -> dict:
+    """Where a benchmark ran, stored with every result."""
+    import os
+
+    info = {"python": platform.python_version(), "machine": platform.machine(),
+            "cpus": os.cpu_count(), "time": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    try:
+        import torch
+
+        if torch.cuda.is_available():
+            info["gpu"] = torch.cuda.get_device_name(0)
+    except ImportError:
+        pass
+    return info
+
+
+def run(args) -> int:
+    result = args._bench(args)
+    result.setdefault("host", machine_info())
+    text = json.dumps(result, indent=2, sort_keys=True)
+    print(text)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.json.with_suffix(args.json.suffix + ".tmp")
+        tmp.write_text(text + "\n")
+        tmp.replace(args.json)
+        print(f"wrote {args.json}", file=sys.stderr)
+    return 0
