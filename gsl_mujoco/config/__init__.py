@@ -6,3 +6,9 @@ re-exports them all, so ``from gsl_mujoco.config import PlumeConfig`` works for 
 from ._validate import ConfigError
 from .plume import (EDDY_DIFFUSIVITY, SHEAR_EXPONENT, STABILITY_CLASSES, PlumeConfig, SensorConfig,
                     check_obstacles)
+from .vehicle import *  # noqa: F401,F403  (each module lists its dataclasses in __all__)
+from .estimation import *  # noqa: F401,F403
+from .planning import *  # noqa: F401,F403
+from .safety import *  # noqa: F401,F403
+from .task import *  # noqa: F401,F403
+from .agent import *  # noqa: F401,F403
