@@ -1,0 +1,111 @@
+"""Rewards of Sec. IV-F: exact W1, clipping of each term, terminal ordering."""
+import numpy as np
+import pytest
+
+from gsl_mujoco.config import ConfigError, RewardConfig
+from gsl_mujoco.rewards import (posterior_shift, r_emd, r_prog, r_step, step_reward, terminal_reward,
+                                wasserstein1_weighted)
+
+CFG = RewardConfig()
+
+
+def test_w1_two_deltas_is_their_distance():
+    w = np.ones((1, 1))
+    assert wasserstein1_weighted([[2.0]], w, [[-1.5]], w) == pytest.approx([3.5])
+
+
+def test_w1_shifted_distribution_equals_shift():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(4, 50))
+    w = rng.random((4, 50))
+    shift = np.array([0.0, 0.3, -2.0, 7.5])
+    np.testing.assert_allclose(wasserstein1_weighted(x + shift[:, None], w, x, w), np.abs(shift), atol=1e-12)
+
+
+def test_w1_hand_case_mass_moves():
+    # a: 1/2 at 0, 1/2 at 1; b: 1/4 at 0, 3/4 at 2. |F_a - F_b| = 1/4 on [0,1), 3/4 on [1,2) -> 1.
+    got = wasserstein1_weighted([[0.0, 1.0]], [[1.0, 1.0]], [[0.0, 2.0]], [[1.0, 3.0]])
+    assert got == pytest.approx([1.0])
+
+
+def test_w1_matches_scipy_with_unequal_sizes():
+    from scipy.stats import wasserstein_distance
+
+    rng = np.random.default_rng(1)
+    xa, wa, xb, wb = rng.normal(size=(3, 7)), rng.random((3, 7)), rng.normal(1, 2, (3, 11)), rng.random((3, 11))
+    want = [wasserstein_distance(xa[i], xb[i], wa[i], wb[i]) for i in range(3)]
+    np.testing.assert_allclose(wasserstein1_weighted(xa, wa, xb, wb), want, rtol=1e-12)
+
+
+def test_w1_rejects_bad_weights():
+    with pytest.raises(ValueError, match="w_a"):
+        wasserstein1_weighted([[0.0]], [[-1.0]], [[0.0]], [[1.0]])
+    with pytest.raises(ValueError, match="w_b"):
+        wasserstein1_weighted([[0.0]], [[1.0]], [[0.0]], [[0.0]])
+
+
+def test_posterior_shift_sums_coordinates():
+    rng = np.random.default_rng(2)
+    p = rng.normal(size=(2, 30, 3))
+    w = rng.random((2, 30))
+    move = np.array([[1.0, -2.0, 0.5], [0.0, 0.0, 3.0]])
+    np.testing.assert_allclose(posterior_shift(p, w, p + move[:, None, :], w), [3.5, 3.0], atol=1e-12)
+
+
+def test_r_emd_deadzone_gain_and_ceiling():
+    cfg = RewardConfig(mu_w=0.5, delta_j=1.0, R_max=2.0)
+    np.testing.assert_allclose(r_emd([0.5, 1.0, 3.0, 100.0], cfg), [0.0, 0.0, 1.0, 2.0])
+
+
+def test_r_prog_value_and_clipping():
+    cfg = RewardConfig(mu_p=2.0)
+    theta = np.zeros((3, 3))
+    r_prev = np.array([[10.0, 0, 0], [10.0, 0, 0], [10.0, 0, 0]])
+    r = np.array([[9.8, 0, 0], [5.0, 0, 0], [20.0, 0, 0]])   # approach 0.2 m, 5 m, retreat 10 m
+    np.testing.assert_allclose(r_prog(r_prev, r, theta, cfg), [0.4, 1.0, -1.0])
+
+
+def test_r_step_clipped_to_r_cl():
+    cfg = RewardConfig(R_cl=1.5, xi=-0.1)
+    got = r_step(np.array([1.0, 0.0, 0.2]), np.array([1.0, -1.0, 0.1]), np.array([0.0, -3.0, -0.05]), cfg)
+    np.testing.assert_allclose(got, [1.5, -1.5, 0.15])
+
+
+def test_terminal_rewards_and_precedence():
+    got = terminal_reward([True, False, False, False, True], [False, True, False, False, True],
+                          [False, False, True, False, True], CFG)
+    np.testing.assert_allclose(got, [CFG.R_plus, -CFG.R_o, -CFG.R_c, 0.0, -CFG.R_c])
+
+
+def test_step_reward_total_and_terms():
+    cfg = RewardConfig()
+    r_prev = np.array([[10.0, 0, 5], [50.0, 0, 5]])
+    r = np.array([[9.5, 0, 5], [50.0, 0, 5]])
+    theta = np.array([[0.0, 0, 5], [0.0, 0, 5]])
+    u_s = np.array([[0.0, 0, 0], [3.0, 4.0, 0]])
+    total, terms = step_reward(cfg, np.array([5.5, 0.0]), r_prev, r, theta, u_s,
+                               np.array([True, False]), np.array([False, True]), np.array([False, False]))
+    assert set(terms) == {"w1", "prog", "time", "safety", "terminal"}
+    np.testing.assert_allclose(terms["w1"], [cfg.mu_w * (5.5 - cfg.delta_j), 0.0])
+    np.testing.assert_allclose(terms["prog"], [cfg.mu_p * 0.5, 0.0])
+    np.testing.assert_allclose(terms["safety"], [0.0, -5.0 * cfg.lambda_s])
+    step = terms["w1"] + terms["prog"] + terms["time"] + terms["safety"]
+    np.testing.assert_allclose(total, np.clip(step, -cfg.R_cl, cfg.R_cl) + [cfg.R_plus, -cfg.R_o])
+
+
+def test_step_reward_rejects_wrong_world_count():
+    z = np.zeros((2, 3))
+    with pytest.raises(ValueError, match="theta"):
+        step_reward(CFG, np.zeros(2), z, z, np.zeros((3, 3)), z, *(np.zeros(2, bool),) * 3)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(R_plus=10.0, R_o=10.0), "R_plus"),
+    (dict(R_o=4.0, R_c=5.0), "R_o"),
+    (dict(R_c=2.0, R_cl=2.0), "R_c"),
+    (dict(xi=0.0), "xi"),
+    (dict(mu_w=-1.0), "mu_w"),
+])
+def test_config_validation_names_field(kw, field):
+    with pytest.raises(ConfigError, match=field):
+        RewardConfig(**kw)
