@@ -1,0 +1,62 @@
+"""The onboard gas sensor, Eq. (observation_model), and the concentration features of Eq. (state).
+
+Readings are puffs only (Eq. (puff_conc_final)) plus the ambient bias b and Gaussian noise: no
+Eulerian scalar is added on top (a defect of the authors' simulator).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .config import ConfigError, SensorConfig
+
+
+class Sensor:
+    """y = C + b + eps, eps ~ N(0, sigma_e^2), for nworld drones (Eq. (observation_model)).
+
+    seed: an int (one stream per world, spawned from it) or nworld ints (one per world), so each
+    world's noise is reproducible and independent of the others.
+    """
+
+    def __init__(self, cfg: SensorConfig, nworld: int = 1, seed=0):
+        if int(nworld) < 1:
+            raise ConfigError(f"nworld = {nworld!r} must be >= 1")
+        self.cfg = cfg
+        self.nworld = int(nworld)
+        self.reset(seed)
+
+    def reset(self, seed) -> None:
+        """Restart the noise streams (int, or one int per world)."""
+        seeds = np.asarray(seed).reshape(-1)
+        if seeds.dtype.kind not in "iu":
+            raise ConfigError(f"seed = {seed!r} must be an int or {self.nworld} ints")
+        if seeds.size == 1:
+            self._rngs = [np.random.default_rng(s) for s in
+                          np.random.SeedSequence(int(seeds[0])).spawn(self.nworld)]
+        elif seeds.size == self.nworld:
+            self._rngs = [np.random.default_rng(int(s)) for s in seeds]
+        else:
+            raise ConfigError(f"seed has {seeds.size} entries, expected 1 or nworld = {self.nworld}")
+
+    def measure(self, true_conc) -> np.ndarray:
+        """Readings y (nworld, ...) [kg/m^3] from true concentrations C (nworld, ...)."""
+        c = np.asarray(true_conc, np.float64)
+        if c.ndim == 0 or c.shape[0] != self.nworld:
+            raise ConfigError(f"true_conc has shape {c.shape}, expected ({self.nworld}, ...)")
+        noise = np.stack([rng.standard_normal(c.shape[1:]) for rng in self._rngs])
+        return c + self.cfg.bias + self.cfg.noise_std * noise
+
+
+def signal(y, cfg: SensorConfig) -> np.ndarray:
+    """Bias-corrected signal c^sig = [y - b]^+ (Eq. (state))."""
+    return np.maximum(np.asarray(y, np.float64) - cfg.bias, 0.0)
+
+
+def detected(sig, cfg: SensorConfig) -> np.ndarray:
+    """Plume detection flag c^det = 1[c^sig > 3 sigma_e] (Eq. (state)), as bool."""
+    return np.asarray(sig, np.float64) > cfg.detection_threshold
+
+
+def compress(sig, cfg: SensorConfig) -> np.ndarray:
+    """Log-compressed concentration [ln(1 + c^sig/kappa_c) / ln(1 + c_ceil/kappa_c)]_0^1 (Eq. (state))."""
+    s = np.maximum(np.asarray(sig, np.float64), 0.0)
+    return np.clip(np.log1p(s / cfg.kappa_c) / np.log1p(cfg.c_ceil / cfg.kappa_c), 0.0, 1.0)
