@@ -1,0 +1,100 @@
+"""The paper's first-order vehicle, Eq. (dynamics): r_{k+1} = Pi_Omega(r_k + dt (u_safe + d_k)).
+
+The wind does not move this vehicle: in the paper's model the only disturbance is the bounded d_k
+(|d_k| <= d_max), drawn per world from its own seeded generator. The command is not clipped to
+v_max here (Eq. (dynamics) does not clip; the policy and the RCBF produce u_safe).
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ..config import VehicleConfig
+from .quadrotor import DroneModel, check_batch
+
+
+def project(positions: np.ndarray, cfg: VehicleConfig) -> np.ndarray:
+    """Pi_Omega of Eq. (dynamics): clip x, y to the domain and z to the flight band [z_min, z_max]."""
+    return np.clip(positions, cfg.lower, cfg.upper)
+
+
+def sample_disturbance(rngs, d_max: float, mode: str) -> np.ndarray:
+    """d_k of Eq. (dynamics), one row per world: uniform in the ball |d| <= d_max ("ball"),
+    uniform on the sphere |d| = d_max ("sphere", the worst-case magnitude) or zero ("none")."""
+    if mode == "none":
+        return np.zeros((len(rngs), 3))
+    d = np.empty((len(rngs), 3))
+    for w, rng in enumerate(rngs):
+        g = rng.standard_normal(3)
+        radius = d_max if mode == "sphere" else d_max * rng.random() ** (1.0 / 3.0)
+        d[w] = radius * g / np.linalg.norm(g)
+    return d
+
+
+class KinematicVehicle:
+    """Eq. (dynamics) for W worlds. With a model, the pose is mirrored into `datas` for rendering."""
+
+    def __init__(self, cfg: VehicleConfig, nworld: int, model: mujoco.MjModel | None = None):
+        self.cfg, self.nworld, self.model = cfg, nworld, model
+        self._pos = np.zeros((nworld, 3))
+        self._vel = np.zeros((nworld, 3))
+        self.last_disturbance = np.zeros((nworld, 3))   # d_k of the last step [m/s]
+        self._drone = DroneModel.from_model(model) if model is not None else None
+        self.datas = [mujoco.MjData(model) for _ in range(nworld)] if model is not None else []
+        self.reset(np.tile([cfg.domain[0] / 2, cfg.domain[1] / 2, cfg.z_min], (nworld, 1)))
+
+    def reset(self, positions, seeds=None) -> np.ndarray:
+        """Place the worlds at Pi_Omega(positions) at rest; seeds (W,) int seed each d_k stream."""
+        pos = check_batch("positions", positions, self.nworld)
+        seeds = np.arange(self.nworld) if seeds is None else np.asarray(seeds)
+        if seeds.shape != (self.nworld,):
+            raise ValueError(f"seeds has shape {seeds.shape}, expected ({self.nworld},)")
+        self.rngs = [np.random.default_rng(int(s)) for s in seeds]
+        self._pos = project(pos, self.cfg)
+        self._vel = np.zeros((self.nworld, 3))
+        self.last_disturbance = np.zeros((self.nworld, 3))
+        self.sync(self.datas)
+        return self.position
+
+    def step(self, u_cmd, wind=None, dt: float | None = None) -> np.ndarray:
+        """Eq. (dynamics) for one step of dt (default cfg.dt); `wind` is ignored (paper's model)."""
+        u = check_batch("u_cmd", u_cmd, self.nworld)
+        dt = self.cfg.dt if dt is None else float(dt)
+        if not dt > 0:
+            raise ValueError(f"dt = {dt!r} must be positive")
+        d = sample_disturbance(self.rngs, self.cfg.d_max, self.cfg.disturbance)
+        new = project(self._pos + dt * (u + d), self.cfg)
+        self._vel = (new - self._pos) / dt
+        self._pos = new
+        self.last_disturbance = d
+        self.sync(self.datas)
+        return self.position
+
+    @property
+    def position(self) -> np.ndarray:
+        return self._pos.copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Realised velocity of the last step, (r_{k+1} - r_k) / dt (after the projection)."""
+        return self._vel.copy()
+
+    @property
+    def attitude(self) -> np.ndarray:
+        """Identity quaternions (w, x, y, z): a point mass has no attitude."""
+        return np.tile([1.0, 0.0, 0.0, 0.0], (self.nworld, 1))
+
+    def host_data(self, world: int = 0) -> mujoco.MjData:
+        if self.model is None:
+            raise ValueError("host_data needs the vehicle to be made with model = a scene with the drone")
+        return self.datas[world]
+
+    def sync(self, data_list) -> None:
+        """Write each world's pose (level) and velocity into data_list[w] and run mj_forward."""
+        if self.model is None:
+            return
+        a, v = self._drone.qpos, self._drone.dof
+        for w, d in enumerate(data_list):
+            d.qpos[a:a + 7] = (*self._pos[w], 1.0, 0.0, 0.0, 0.0)
+            d.qvel[v:v + 6] = (*self._vel[w], 0.0, 0.0, 0.0)
+            mujoco.mj_forward(self.model, d)
