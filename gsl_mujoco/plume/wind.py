@@ -1,0 +1,257 @@
+"""Eulerian stable-fluids wind solver (paper Sec. II-A, Eqs. (momentum) and (incompressibility)), batched over worlds.
+
+One fluid step (operator splitting, Stable Fluids):
+
+1. OU mean wind. Each world's mean wind vector m (at the reference height) follows an exact
+   Ornstein-Uhlenbeck update around mu = (S cos(phi), S sin(phi), 0): horizontal components with
+   (ou_kappa_uv, ou_sigma_uv), vertical with (ou_kappa_w, ou_sigma_w). Random numbers come from
+   wp.rand_init(seed, step counter) on the device, so a seed fixes the gusts and step() has no
+   host->device copies (CUDA-graph capturable).
+2. Advection (u.grad)u: semi-Lagrangian, RK2 backtrace, trilinear sampling. Viscosity nu lap(u)
+   (cfg.viscosity > 0 only): VISCOSITY_JACOBI_SWEEPS Jacobi sweeps of the implicit step.
+3. Forcing f (one fused kernel): u relaxes toward the power-law shear profile times the OU vector,
+   U(z) = (z / z_ref)^alpha_s m, at rate 1 / forcing_timescale (exact exponential relaxation,
+   u += (1 - e^{-dt/T_f}) (U - u), stable for any dt); then ground drag in the lowest n cells,
+   u *= 1 - c (1 - k/n), k = 0 at the ground; then u = 0 inside obstacles.
+4. Helmholtz-Hodge projection (Eq. (incompressibility)): L p = D u solved by red-black SOR
+   (cfg.sor_iterations sweeps, cfg.sor_omega), warm-started from the previous pressure, then
+   u <- u - A G p. Boundary conditions (paper): homogeneous Neumann pressure and zero normal
+   flux on obstacle faces and the ground (w = 0 at z = 0), Dirichlet p = 0 with free outflow on
+   the 4 lateral faces and the sky. Operators: see wind_kernels.py.
+
+Wind direction phi is the direction the wind blows toward, counter-clockwise from +x.
+"Divergence" (divergence()) is the divergence of the Rhie-Chow face fluxes of (u, p), the
+quantity the projection drives to zero; divergence(rhie_chow=False) is that of the plain face
+means of u.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import warp as wp
+
+from ..config import ConfigError, PlumeConfig, check_obstacles
+from ..config._validate import check_range
+from ..warp_util import resolve_device
+from . import wind_kernels as K
+
+# Projections applied by reset() to the forced initial field, each cfg.sor_iterations sweeps
+# warm-started from the last (ours: enough to make the initial field divergence-free around obstacles).
+RESET_PROJECTIONS = 4
+# Jacobi sweeps of the implicit viscosity step when cfg.viscosity > 0 (ours: nu dt / h^2 << 1 here).
+VISCOSITY_JACOBI_SWEEPS = 4
+
+
+class WindField:
+    """Batched wind u(x, t) on the collocated grid of grid.py, arrays (nworld, nx, ny, nz)."""
+
+    def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False):
+        if not isinstance(cfg, PlumeConfig):
+            raise ConfigError(f"cfg = {cfg!r} must be a PlumeConfig")
+        if isinstance(nworld, bool) or int(nworld) != nworld or nworld < 1:
+            raise ConfigError(f"nworld = {nworld!r} must be an integer >= 1")
+        self.cfg = cfg
+        self.nworld = int(nworld)
+        self.device = resolve_device(device)
+        self.profile = bool(profile)
+        self.last_timings: dict = {}
+        nx, ny, nz = cfg.grid
+        self.shape = (self.nworld, nx, ny, nz)
+        dx, dy, dz = cfg.cell_size
+        self.h = wp.vec3(dx, dy, dz)
+        self._inv_h = wp.vec3(1.0 / dx, 1.0 / dy, 1.0 / dz)
+        self._inv_h2 = wp.vec3(1.0 / dx**2, 1.0 / dy**2, 1.0 / dz**2)
+        dev = self.device
+        W = self.nworld
+        self.velocity = wp.zeros(self.shape, dtype=wp.vec3, device=dev)
+        self._scratch = wp.zeros(self.shape, dtype=wp.vec3, device=dev)
+        self._scratch2 = wp.zeros(self.shape, dtype=wp.vec3, device=dev)
+        self.pressure = wp.zeros(self.shape, dtype=float, device=dev)
+        self._rhs = wp.zeros(self.shape, dtype=float, device=dev)
+        self.solid = wp.zeros(self.shape, dtype=wp.int32, device=dev)
+        self._flags = wp.zeros(self.shape, dtype=wp.int32, device=dev)
+        self.obstacles = wp.zeros((W, cfg.max_obstacles), dtype=wp.vec4, device=dev)
+        self.obstacle_counts = wp.zeros(W, dtype=wp.int32, device=dev)
+        self._seeds = wp.zeros(W, dtype=wp.int32, device=dev)
+        self._counter = wp.zeros(W, dtype=wp.int32, device=dev)
+        self._target = wp.zeros(W, dtype=wp.vec3, device=dev)
+        self._mean = wp.zeros(W, dtype=wp.vec3, device=dev)
+        self._res_sum = wp.zeros(W, dtype=float, device=dev)
+        self._res_cells = wp.zeros(W, dtype=float, device=dev)
+        self._sweep_dim = (W, nx, ny, (nz + 1) // 2)
+        self._is_reset = False
+
+    # ------------------------------------------------------------------------------------------
+    def reset(self, seeds, obstacles, counts, mean_speed=None, direction=None) -> None:
+        """Start an episode in every world: obstacles, mean wind, forced profile, projected."""
+        W, M = self.nworld, self.cfg.max_obstacles
+        seeds = _as_array("seeds", seeds, (W,), np.int64)
+        counts = _as_array("counts", counts, (W,), np.int64)
+        obstacles = np.asarray(obstacles, dtype=float)
+        if obstacles.ndim != 3 or obstacles.shape[0] != W or obstacles.shape[2] != 4:
+            raise ConfigError(f"obstacles has shape {obstacles.shape}; expected (nworld={W}, K, 4) "
+                              f"rows (cx, cy, cz, radius)")
+        if obstacles.shape[1] > M:
+            raise ConfigError(f"obstacles has K = {obstacles.shape[1]} slots per world, more than "
+                              f"max_obstacles = {M}")
+        for w in range(W):
+            if not 0 <= counts[w] <= obstacles.shape[1]:
+                raise ConfigError(f"counts[{w}] = {counts[w]} is outside the allowed range "
+                                  f"[0, {obstacles.shape[1]}] (K obstacle rows, max_obstacles = {M})")
+            check_obstacles(obstacles[w, :counts[w]], self.cfg.domain, field_name=f"obstacles[{w}]")
+        if np.any((seeds < -2**31) | (seeds >= 2**31)):
+            raise ConfigError(f"seeds = {seeds.tolist()} must fit in int32")
+        if mean_speed is None:
+            speed = np.full(W, self.cfg.mean_wind_speed)
+        else:
+            speed = _as_array("mean_speed", mean_speed, (W,), float)
+            for w in range(W):
+                check_range(f"mean_speed[{w}]", speed[w], 0.0, 30.0)
+        if direction is not None:
+            phi = _as_array("direction", direction, (W,), float)
+            if not np.all(np.isfinite(phi)):
+                raise ConfigError(f"direction = {phi.tolist()} must be finite [rad]")
+        elif self.cfg.wind_direction_deg is not None:
+            phi = np.full(W, math.radians(self.cfg.wind_direction_deg))
+        else:
+            phi = np.array([np.random.default_rng([int(s) & 0xFFFFFFFF, 0x57494E44]).uniform(0.0, 2 * np.pi)
+                            for s in seeds])
+
+        slots = np.zeros((W, M, 4), dtype=np.float32)
+        slots[:, :obstacles.shape[1]] = obstacles
+        self.obstacles.assign(slots)
+        self.obstacle_counts.assign(counts.astype(np.int32))
+        self._seeds.assign(seeds.astype(np.int32))
+        self._counter.zero_()
+        mu = np.stack([speed * np.cos(phi), speed * np.sin(phi), np.zeros(W)], axis=1).astype(np.float32)
+        self._target.assign(mu)
+        self._mean.assign(mu)
+        wp.launch(K.mark_solid, dim=self.shape, inputs=[self.obstacles, self.obstacle_counts, self.h],
+                  outputs=[self.solid], device=self.device)
+        wp.launch(K.mark_faces, dim=self.shape, inputs=[self.solid], outputs=[self._flags], device=self.device)
+        self.velocity.zero_()
+        self.pressure.zero_()
+        self._force(self.velocity, relax=1.0, drag=0.0)   # u = forced power-law profile, 0 in obstacles
+        for _ in range(RESET_PROJECTIONS):
+            self._project()
+        self._is_reset = True
+
+    def step(self, dt: float | None = None) -> None:
+        """One fluid step of every world (see the module doc); dt defaults to cfg.fluid_dt [s]."""
+        if not self._is_reset:
+            raise RuntimeError("WindField.step() called before reset()")
+        dt = self.cfg.fluid_dt if dt is None else dt
+        check_range("dt", dt, 0.0, None, lo_open=True)
+        cfg = self.cfg
+        t0 = self._tick()
+        wp.launch(K.advect, dim=self.shape, inputs=[self.velocity, self.solid, self.h, dt],
+                  outputs=[self._scratch], device=self.device)
+        advected = self._diffuse(dt) if cfg.viscosity > 0.0 else self._scratch
+        t1 = self._tick()
+        decay = wp.vec3(math.exp(-cfg.ou_kappa_uv * dt), math.exp(-cfg.ou_kappa_uv * dt),
+                        math.exp(-cfg.ou_kappa_w * dt))
+        noise = wp.vec3(_ou_noise(cfg.ou_kappa_uv, cfg.ou_sigma_uv, dt),
+                        _ou_noise(cfg.ou_kappa_uv, cfg.ou_sigma_uv, dt),
+                        _ou_noise(cfg.ou_kappa_w, cfg.ou_sigma_w, dt))
+        wp.launch(K.ou_mean_wind, dim=self.nworld, inputs=[self._seeds, self._counter, self._target,
+                                                           self._mean, decay, noise], device=self.device)
+        self._force(advected, relax=-math.expm1(-dt / cfg.forcing_timescale), drag=cfg.ground_drag)
+        t2 = self._tick()
+        self._project()
+        t3 = self._tick()
+        if self.profile:
+            self.last_timings = {"advection": 1e3 * (t1 - t0), "forcing": 1e3 * (t2 - t1),
+                                 "projection": 1e3 * (t3 - t2), "total": 1e3 * (t3 - t0)}
+
+    # ------------------------------------------------------------------------------------------
+    def mean_wind(self) -> np.ndarray:
+        """Current OU mean wind vector at the reference height, (nworld, 3) [m/s]."""
+        return self._mean.numpy().astype(np.float64)
+
+    def divergence(self, rhie_chow: bool = True) -> np.ndarray:
+        """Discrete divergence per cell [1/s], (nworld, nx, ny, nz), 0 in obstacles (diagnostic).
+
+        rhie_chow=True: of the Rhie-Chow face fluxes (what the projection zeroes, = b - L p right
+        after a solve); False: of the plain face means of the cell velocities."""
+        out = wp.zeros(self.shape, dtype=float, device=self.device)
+        if rhie_chow:
+            wp.launch(K.divergence_rhie_chow, dim=self.shape,
+                      inputs=[self.velocity, self.pressure, self._flags, self.solid, self._inv_h],
+                      outputs=[out], device=self.device)
+        else:
+            wp.launch(K.divergence_plain, dim=self.shape,
+                      inputs=[self.velocity, self._flags, self.solid, self._inv_h],
+                      outputs=[out], device=self.device)
+        return out.numpy().astype(np.float64)
+
+    def pressure_residual(self) -> np.ndarray:
+        """RMS over fluid cells of b - L p of the last Poisson solve, (nworld,) [1/s] (diagnostic)."""
+        self._res_sum.zero_()
+        self._res_cells.zero_()
+        wp.launch(K.poisson_residual, dim=self.shape,
+                  inputs=[self.pressure, self._rhs, self._flags, self.solid, self._inv_h],
+                  outputs=[self._res_sum, self._res_cells], device=self.device)
+        return np.sqrt(self._res_sum.numpy() / np.maximum(self._res_cells.numpy(), 1.0)).astype(np.float64)
+
+    # ------------------------------------------------------------------------------------------
+    def _force(self, src: wp.array, relax: float, drag: float) -> None:
+        """self.velocity <- forced, dragged, obstacle-zeroed src (src may be self.velocity)."""
+        cfg = self.cfg
+        wp.launch(K.force, dim=self.shape,
+                  inputs=[src, self._mean, self.solid, self.h, cfg.reference_height, cfg.shear_exponent,
+                          relax, drag, cfg.ground_drag_cells], outputs=[self.velocity], device=self.device)
+
+    def _diffuse(self, dt: float) -> wp.array:
+        """Implicit viscosity of the advected field self._scratch by Jacobi sweeps; returns the
+        buffer holding the result (self.velocity is free as a buffer until _force writes it)."""
+        alpha = wp.vec3(*(self.cfg.viscosity * dt / hh**2 for hh in self.cfg.cell_size))
+        u0 = cur = self._scratch
+        for n in range(VISCOSITY_JACOBI_SWEEPS):
+            nxt = (self._scratch2, self.velocity)[n % 2]
+            wp.launch(K.diffuse_jacobi, dim=self.shape, inputs=[u0, cur, self.solid, alpha],
+                      outputs=[nxt], device=self.device)
+            cur = nxt
+        return cur
+
+    def _project(self) -> None:
+        cfg = self.cfg
+        wp.launch(K.divergence_plain, dim=self.shape,
+                  inputs=[self.velocity, self._flags, self.solid, self._inv_h],
+                  outputs=[self._rhs], device=self.device)
+        for _ in range(cfg.sor_iterations):
+            for colour in (0, 1):
+                wp.launch(K.sor_sweep, dim=self._sweep_dim,
+                          inputs=[self.pressure, self._rhs, self._flags, self.solid, self._inv_h2,
+                                  cfg.sor_omega, colour], device=self.device)
+        wp.launch(K.subtract_gradient, dim=self.shape,
+                  inputs=[self.velocity, self.pressure, self._flags, self.solid, self._inv_h],
+                  device=self.device)
+
+    def _tick(self) -> float:
+        if self.profile:
+            wp.synchronize_device(self.device)
+        return time.perf_counter()
+
+
+def _ou_noise(kappa: float, sigma: float, dt: float) -> float:
+    """Std of the exact OU increment over dt: sigma sqrt((1 - e^{-2 kappa dt}) / (2 kappa))."""
+    if kappa == 0.0:
+        return sigma * math.sqrt(dt)
+    return sigma * math.sqrt(-math.expm1(-2.0 * kappa * dt) / (2.0 * kappa))
+
+
+def _as_array(name: str, value, shape: tuple, dtype) -> np.ndarray:
+    """A numpy array of the given shape, or ConfigError naming the field."""
+    arr = np.asarray(value)
+    if arr.shape != shape:
+        raise ConfigError(f"{name} has shape {arr.shape}; expected {shape} (one entry per world)")
+    if dtype is np.int64:
+        if not np.issubdtype(arr.dtype, np.integer):
+            raise ConfigError(f"{name} = {arr.tolist()} must be integers")
+        return arr.astype(np.int64)
+    try:
+        return arr.astype(float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} = {value!r} must be numbers") from None
