@@ -4,8 +4,131 @@ Each default names its source: paper, sim (authors' simulator) or ours (with the
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from ._validate import check_choice, check_int, check_positive, check_range, check_vector
 
-__all__: list = []
+__all__: list = ["SOURCE_Z_MAX", "ALPHA_FILE", "ForwardConfig", "MLEConfig", "ParticleFilterConfig",
+                 "KLConfig", "stored_alpha"]
+
+SOURCE_Z_MAX = 12.0   # upper bound of the source height [m] (sim: sources spawn at z in [0, 12])
+ALPHA_FILE = Path(__file__).resolve().parent.parent / "estimation" / "alpha.json"
+ALPHA_FALLBACK = -0.5  # GL order when alpha.json is absent (ours: middle of the paper's [-0.9, 0])
+
+
+def stored_alpha(path: Path = ALPHA_FILE) -> tuple:
+    """(alpha, where it came from): the order chosen by ``gsl tune-alpha`` (its JSON file), else the fallback."""
+    try:
+        alpha = float(json.loads(Path(path).read_text())["alpha"])
+    except (OSError, KeyError, ValueError, TypeError):
+        return ALPHA_FALLBACK, "fallback (no readable alpha.json)"
+    return alpha, f"{Path(path).name} (gsl tune-alpha)"
+
+
+@dataclass(frozen=True)
+class ForwardConfig:
+    """The continuous-release forward model C(r; theta) used by every estimator (Sec. II-B in the mean)."""
+
+    # Wind speeds below this are raised to it (direction kept; a zero wind blows along +x): a steady
+    # plume needs advection, and the along-wind Gaussian integral divides by the speed (ours).
+    min_wind_speed: float = 0.2          # [m/s]
+    # Oldest puff age integrated over; None: the puff world's ring buffer, puff_capacity * tau_e
+    # = 1024 * 0.2 s = 204.8 s (sim), since older puffs no longer exist there.
+    max_age: float | None = None         # [s]
+
+    def __post_init__(self):
+        check_positive("min_wind_speed", self.min_wind_speed)
+        if self.max_age is not None:
+            check_positive("max_age", self.max_age)
+
+
+@dataclass(frozen=True)
+class MLEConfig:
+    """Eq. (proj_mle) over a sliding window and its coarse-to-fine grid search; Eq. (gl_weights) filter."""
+
+    # Sliding window of N measurements (ours; the paper gives no N: 100 samples = 10 s of flight at
+    # 10 Hz, a crosswind pass through a plume ~20-40 m wide at 4-8 m/s).
+    window: int = 100
+    # eps_mle of Eq. (proj_mle) [(kg/m^3)^2] (ours): the centred energy of a prediction whose samples
+    # vary by ~1e-5 kg/m^3 (a tenth of sigma_e) over the window; hypotheses that predict less
+    # variation than that along the path are discounted instead of winning by scale invariance.
+    eps_mle: float = 2e-8
+    # Keep the fitted scale of a(theta) non-negative: anti-correlated hypotheses score 0 (ours: the
+    # projected correlation is the MLE of Y = beta a + c with free beta; an emission rate beta < 0
+    # is unphysical, and Eq. (proj_mle)'s square would otherwise reward anti-correlation).
+    nonnegative: bool = True
+    # Detections (y - b > 3 sigma_e) the window must hold before an estimate is valid (ours: three
+    # detections constrain the three coordinates at the least).
+    min_detections: int = 5
+    # Coarse grid over the source bounds, cell centres (ours: 8 m x 8 m x 3 m cells on the 256 x 128
+    # x 12 m prior, finer than the ~10-20 m width of the plume a few tens of metres downwind).
+    coarse: tuple = (32, 16, 4)
+    # Refinement: `refine_levels` levels, each a 3x3x3 stencil at half the previous spacing around the
+    # `refine_top` best hypotheses so far (ours). Final (fine) spacing = coarse cell / 2**levels
+    # = 1 m x 1 m x 0.375 m with the defaults.
+    refine_levels: int = 3
+    refine_top: int = 3
+    # Then hill-climb on the fine lattice, 3x3x3 moves until the centre is best (ours: the objective
+    # is narrow near the source, so a stencil can pick the wrong neighbour at a coarse level).
+    polish_steps: int = 8
+    # Grünwald-Letnikov order alpha of Eq. (gl_weights), in [-0.9, 0] (paper); the default is the one
+    # stored by `gsl tune-alpha` in gsl_mujoco/estimation/alpha.json (see stored_alpha()).
+    alpha: float = field(default_factory=lambda: stored_alpha()[0])
+    # Wind history length of the filter [control steps] (ours: 300 steps = 30 s, the travel time of a
+    # puff over ~45 m at the 1.5 m/s mean wind).
+    wind_history: int = 300
+
+    def __post_init__(self):
+        check_int("window", self.window, 3, 100000)
+        check_positive("eps_mle", self.eps_mle)
+        check_choice("nonnegative", self.nonnegative, (True, False))
+        check_int("min_detections", self.min_detections, 1, self.window)
+        check_vector("coarse", self.coarse, 3)
+        for i, n in enumerate(self.coarse):
+            check_int(f"coarse[{i}]", n, 1, 1000)
+        check_int("refine_levels", self.refine_levels, 0, 10)
+        check_int("refine_top", self.refine_top, 1, 1000)
+        check_int("polish_steps", self.polish_steps, 0, 1000)
+        check_range("alpha", self.alpha, -0.9, 0.0)
+        check_int("wind_history", self.wind_history, 1, 100000)
+
+
+@dataclass(frozen=True)
+class ParticleFilterConfig:
+    """Eq. (pf_update), ESS-triggered systematic resampling with jitter (paper III-A)."""
+
+    particles: int = 2000                # N_p (ours: ~1 particle per 200 m^3 of the 256x128x12 m prior)
+    ess_threshold: float = 0.5           # resample when ESS < threshold * N_p (ours: the usual N_p/2)
+    # Model error added to sigma_e in quadrature (ours): the continuous-release mean plume cannot
+    # predict puff intermittency, so the likelihood of Eq. (pf_update) uses
+    # sigma^2 = sigma_e^2 + model_error_abs^2 + (model_error_rel * C(r; theta))^2;
+    # the relative part is the meander of the instantaneous plume about its mean, the absolute part
+    # the model's error at the plume edge.
+    model_error_abs: float = 2e-4        # [kg/m^3]
+    model_error_rel: float = 0.5         # [-]
+    # Jitter after resampling: per axis std = max(jitter_min, jitter_scale * weighted particle std)
+    # (ours: a shrunk kernel as in regularised PFs, with a floor so the cloud never freezes).
+    jitter_scale: float = 0.1            # [-]
+    jitter_min: float = 0.25             # [m]
+
+    def __post_init__(self):
+        check_int("particles", self.particles, 2, 10_000_000)
+        check_range("ess_threshold", self.ess_threshold, 0.0, 1.0)
+        check_range("model_error_abs", self.model_error_abs, 0.0)
+        check_range("model_error_rel", self.model_error_rel, 0.0)
+        check_range("jitter_scale", self.jitter_scale, 0.0)
+        check_range("jitter_min", self.jitter_min, 0.0)
+
+
+@dataclass(frozen=True)
+class KLConfig:
+    """Eqs. (softmax_kl, kl_mismatch): the model-mismatch detector."""
+
+    buffer: int = 50                     # N_b measurements (ours: 5 s at 10 Hz)
+    tau: float = 0.2                     # softmax temperature (ours: min-max values span 1/tau = 5 nats)
+
+    def __post_init__(self):
+        check_int("buffer", self.buffer, 2, 100000)
+        check_positive("tau", self.tau)

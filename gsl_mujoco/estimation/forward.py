@@ -1,0 +1,150 @@
+"""The estimators' forward model C(r; theta): the puff world of Sec. II-B in the continuum limit.
+
+A continuous release of rate Q at theta is a sum of puffs, Eq. (puff_conc_final), released at every
+past time; a puff of age a sits at x(a) = theta + u a + dz(a) z_hat (uniform wind u, buoyant rise
+dz(a) = (a_b / c_b)(1 - exp(-c_b a)) from Eqs. (k1, k2)) with per-axis variance
+
+    sigma^2(a) = sigma0^2 + release_jitter^2 + 2 K_D a  (+ 2 K_D a when the Langevin noise is on),
+
+the last term being the spread of the puff centres by the Langevin kicks of Eq. (puff_update)
+(variance ell^2 a = 2 K_D a), so the model is the ensemble mean of the puff world. Its mean
+concentration is
+
+    C(r) = Q int_0^A g(r - x(a); sigma(a)) da,   g = Eq. (puff_conc_final) with the ground image,
+
+with A the oldest puff age. The integral is evaluated in closed form per point: sigma, the rise and
+the centre's velocity v = u + a_b exp(-c_b a) z_hat are frozen at the along-wind travel time
+a0 = [(r - theta) . u]^+ / |u|^2, the path is linearised about x(a0), and the Gaussian in a is
+integrated exactly between the ages 0 and A (two erf terms). Far downwind this is the classic
+ground-reflected Gaussian plume Q / (2 pi |u| sigma_y sigma_z) exp(...) (the erf terms -> 1); near the
+source and upwind it stays smooth: the erf of the release time a = 0 takes the concentration to 0
+upwind over the along-wind puff size instead of a step. One pass, no quadrature nodes: ~40 array
+operations per (hypothesis, point) pair, all float64.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import ConfigError, PlumeConfig
+from ..config.estimation import SOURCE_Z_MAX, ForwardConfig
+
+__all__ = ["ForwardModel", "source_bounds", "erf"]
+
+# Abramowitz & Stegun 7.1.26: erfc(x) = t (a1 + t (a2 + ...)) exp(-x^2), t = 1 / (1 + p x), x >= 0,
+# absolute error < 1.5e-7 (numpy has no erf, and scipy is not a runtime dependency).
+_P = 0.3275911
+_A = (0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429)
+
+
+def erf(x: np.ndarray) -> np.ndarray:
+    """Error function to 1.5e-7 (A&S 7.1.26), odd extension of erfc on x >= 0."""
+    ax = np.abs(x)
+    t = 1.0 / (1.0 + _P * ax)
+    poly = t * (_A[0] + t * (_A[1] + t * (_A[2] + t * (_A[3] + t * _A[4]))))
+    return np.copysign(1.0 - poly * np.exp(-ax * ax), x)
+
+
+def source_bounds(plume_cfg: PlumeConfig, z_max: float = SOURCE_Z_MAX) -> tuple:
+    """The parameter space P: ((0, L_x), (0, L_y), (0, z_max)) [m]."""
+    lx, ly, _ = plume_cfg.domain
+    return ((0.0, float(lx)), (0.0, float(ly)), (0.0, float(z_max)))
+
+
+def check_bounds(bounds) -> np.ndarray:
+    """Bounds as a (3, 2) float array; each row lo < hi."""
+    b = np.asarray(bounds, dtype=float)
+    if b.shape != (3, 2) or not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
+        raise ConfigError(f"bounds = {bounds!r} must be three finite (lo, hi) pairs with lo < hi")
+    return b
+
+
+class ForwardModel:
+    """C(r_j; theta) for many hypotheses theta at many sensor points, batched over worlds.
+
+    Inputs may be any float dtype; the pairwise model runs in float32 (numpy's float64 exp is an
+    order of magnitude slower, and 7 digits are far below the model's own error), results are float64.
+    """
+
+    def __init__(self, plume_cfg: PlumeConfig, cfg: ForwardConfig = ForwardConfig()):
+        self.plume_cfg = plume_cfg
+        self.cfg = cfg
+        self.q = float(plume_cfg.emission_rate)
+        self.var0 = float(plume_cfg.sigma0 ** 2 + plume_cfg.release_jitter ** 2)
+        spread = 2.0 if plume_cfg.langevin else 1.0                  # puff growth (+ Langevin centre spread)
+        self.var_rate = tuple(float(2.0 * k * spread) for k in plume_cfg.eddy_diffusivity)
+        self.a_b = float(plume_cfg.buoyancy)
+        self.c_b = float(plume_cfg.buoyancy_decay)
+        self.max_age = float(cfg.max_age if cfg.max_age is not None else
+                             plume_cfg.puff_capacity * plume_cfg.release_interval)
+
+    # --- public API ---
+    def predict(self, points, wind, hypotheses) -> np.ndarray:
+        """points (W,N,3), wind (W,3) or (W,N,3), hypotheses (W,H,3) -> C (W,H,N) [kg/m^3]."""
+        r = np.asarray(points, dtype=np.float32)
+        th = np.asarray(hypotheses, dtype=np.float32)
+        u = np.asarray(wind, dtype=np.float32)
+        if r.ndim != 3 or r.shape[-1] != 3 or th.ndim != 3 or th.shape[-1] != 3 or th.shape[0] != r.shape[0]:
+            raise ValueError(f"points {r.shape} and hypotheses {th.shape} must be (W,N,3) and (W,H,3)")
+        if u.shape == (r.shape[0], 3):
+            u = u[:, None, :]
+        elif u.shape != r.shape:
+            raise ValueError(f"wind {u.shape} must be (W,3) or (W,N,3) with points {r.shape}")
+        u = self._floor_speed(np.broadcast_to(u, r.shape)[:, None])   # (W,1,N,3)
+        d = [r[:, None, :, i] - th[:, :, None, i] for i in range(3)]  # r - theta, each (W,H,N)
+        zsum = r[:, None, :, 2] + th[:, :, None, 2]                   # r_z + theta_z, for the image
+        return self._plume(d, zsum, u).astype(np.float64)
+
+    def at(self, points, wind, theta) -> np.ndarray:
+        """points (W,P,3), wind (W,3), theta (W,3) -> C (W,P) [kg/m^3] for one hypothesis per world."""
+        th = np.asarray(theta, dtype=float)
+        if th.ndim != 2 or th.shape[-1] != 3:
+            raise ValueError(f"theta {th.shape} must be (W,3)")
+        return self.predict(points, wind, th[:, None, :])[:, 0, :]
+
+    # --- the model ---
+    def _floor_speed(self, u: np.ndarray) -> np.ndarray:
+        """Raise |u| to min_wind_speed, keeping the direction (+x for an exact zero)."""
+        speed = np.linalg.norm(u, axis=-1, keepdims=True)
+        vmin = self.cfg.min_wind_speed
+        calm = np.zeros_like(u)
+        calm[..., 0] = vmin
+        scaled = u * (vmin / np.maximum(speed, np.float32(1e-30)))
+        return np.where(speed >= vmin, u, np.where(speed > 0, scaled, calm))
+
+    def _plume(self, d, zsum, u) -> np.ndarray:
+        """Mean concentration, Eq. (puff_conc_final) integrated over release times (module docstring).
+
+        d: (dx, dy, dz) = r - theta, zsum = r_z + theta_z, u: wind (...,3); all broadcast together.
+        """
+        ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+        dx, dy, dz = d
+        a0 = np.clip((dx * ux + dy * uy + dz * uz) / (ux * ux + uy * uy + uz * uz), 0.0, self.max_age)
+        vx = self.var0 + self.var_rate[0] * a0                        # sigma^2 per axis at age a0
+        vy = self.var0 + self.var_rate[1] * a0
+        vz = self.var0 + self.var_rate[2] * a0
+        decay = np.exp(-self.c_b * a0)
+        rise = (self.a_b / self.c_b) * (1.0 - decay) if self.c_b > 0 else self.a_b * a0
+        wz = uz + self.a_b * decay                                    # vertical speed of the centre at a0
+        # horizontal residuals about the centre x(a0), as terms of E(s) = (bb - 2 bv s + vv s^2) / 2
+        ex, ey = dx - ux * a0, dy - uy * a0
+        bb = ex * ex / vx + ey * ey / vy
+        bv = ex * ux / vx + ey * uy / vy
+        vv = ux * ux / vx + uy * uy / vy + wz * wz / vz
+        ez = dz - uz * a0 - rise                                      # real puff, centre rising at +wz
+        ei = zsum + uz * a0 + rise                                    # image puff at -z, moving at -wz
+        real = self._age_integral(bb + ez * ez / vz, bv + ez * wz / vz, vv, a0)
+        image = self._age_integral(bb + ei * ei / vz, bv - ei * wz / vz, vv, a0)
+        norm = self.q / ((2.0 * math.pi) ** 1.5) / np.sqrt(vx * vy * vz)
+        return norm * (real + image)
+
+    def _age_integral(self, bb, bv, vv, a0):
+        """int_0^A exp(-E) da, E = (bb - 2 bv s + vv s^2) / 2, s = a - a0: an exact Gaussian in s."""
+        vv = np.maximum(vv, 1e-12)
+        s_star = bv / vv                                              # closest approach, relative to a0
+        e_min = 0.5 * np.maximum(bb - bv * s_star, 0.0)
+        width = np.sqrt(2.0 / vv)                                     # sqrt(2) * std of the Gaussian in s
+        lo = (-a0 - s_star) / width
+        hi = (self.max_age - a0 - s_star) / width
+        return np.exp(-e_min) * (0.5 * math.sqrt(math.pi)) * width * (erf(hi) - erf(lo))

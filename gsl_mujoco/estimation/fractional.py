@@ -1,0 +1,68 @@
+"""Grünwald-Letnikov fractional filter of the measured wind, Eq. (gl_weights) (paper III-A-1)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import ConfigError
+from ..config._validate import check_int, check_range
+
+__all__ = ["gl_weights", "FractionalWindFilter"]
+
+
+def _check_alpha(alpha) -> float:
+    check_range("alpha", alpha, -0.9, 0.0)
+    return float(alpha)
+
+
+def gl_weights(alpha: float, n: int) -> np.ndarray:
+    """Eq. (gl_weights): w_0 = 1, w_j = w_{j-1} (1 - (alpha + 1) / j), then l1-normalised -> (n,).
+
+    alpha in [-0.9, 0]; alpha = 0 is the identity (a delta), alpha < 0 a fractional integral whose
+    weights decay like j^-(1 + alpha) (long memory).
+    """
+    alpha = _check_alpha(alpha)
+    check_int("n", n, 1)
+    j = np.arange(1, n, dtype=float)
+    w = np.concatenate(([1.0], np.cumprod(1.0 - (alpha + 1.0) / j)))
+    return w / np.abs(w).sum()
+
+
+class FractionalWindFilter:
+    """u~_k = (w_bar * u)_k over the last `length` samples of each world; w_0 weighs the newest.
+
+    Until `length` samples exist the available ones are used with the first weights renormalised,
+    so the filter of a constant wind is that constant from the first sample on.
+    """
+
+    def __init__(self, alpha: float, length: int, nworld: int = 1):
+        self.alpha = _check_alpha(alpha)
+        check_int("length", length, 1)
+        check_int("nworld", nworld, 1)
+        self.length, self.nworld = int(length), int(nworld)
+        self._raw = np.abs(gl_weights(self.alpha, self.length))
+        self._hist = np.zeros((self.nworld, self.length, 3))   # ring buffer, slot k % length
+        self._count = np.zeros(self.nworld, dtype=np.int64)    # samples seen since reset
+        self.filtered = np.zeros((self.nworld, 3))
+
+    def reset(self, worlds=None) -> None:
+        """Forget the history of the given worlds (all if None)."""
+        idx = slice(None) if worlds is None else np.asarray(worlds)
+        self._hist[idx] = 0.0
+        self._count[idx] = 0
+        self.filtered[idx] = 0.0
+
+    def update(self, wind) -> np.ndarray:
+        """Append wind (W,3) [m/s] to every world's history -> filtered wind (W,3)."""
+        u = np.asarray(wind, dtype=float)
+        if u.shape != (self.nworld, 3):
+            raise ConfigError(f"wind has shape {u.shape}; expected ({self.nworld}, 3)")
+        slot = self._count % self.length
+        self._hist[np.arange(self.nworld), slot] = u
+        self._count += 1
+        n = np.minimum(self._count, self.length)                               # (W,)
+        lag = (slot[:, None] - np.arange(self.length)[None, :]) % self.length  # slot of lag j
+        w = np.where(np.arange(self.length)[None, :] < n[:, None], self._raw[None, :], 0.0)
+        w /= w.sum(axis=1, keepdims=True)
+        hist = np.take_along_axis(self._hist, lag[:, :, None], axis=1)         # newest first
+        self.filtered = np.einsum("wj,wjc->wc", w, hist)
+        return self.filtered.copy()

@@ -1,0 +1,169 @@
+"""Maximum likelihood source estimate by projected correlation, Eq. (proj_mle) (paper III-A-1).
+
+A sliding window of N measurements per world; hypotheses are scored with Eq. (proj_mle) against the
+forward model driven by the fractional-filtered wind, Eq. (gl_weights), recorded with each sample.
+The search is coarse-to-fine: the coarse grid's predictions are cached per window slot (each new
+sample costs one column of H_coarse forward evaluations), so a coarse pass is one product per
+world; then `refine_levels` 3x3x3 stencils at halving spacing around the `refine_top` best points, and a
+hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import ConfigError, PlumeConfig, SensorConfig
+from ..config._validate import check_int
+from ..config.estimation import ForwardConfig, MLEConfig
+from .forward import ForwardModel, check_bounds, source_bounds
+from .fractional import FractionalWindFilter
+
+__all__ = ["projected_correlation", "MLE"]
+
+_STENCIL = np.stack(np.meshgrid(*([np.array([-1.0, 0.0, 1.0])] * 3), indexing="ij"), -1).reshape(-1, 3)
+_CENTRE = 13                                                    # index of (0, 0, 0) in _STENCIL
+
+
+def projected_correlation(Y, A, eps_mle: float, mask=None, nonnegative: bool = False) -> np.ndarray:
+    """Eq. (proj_mle): (Y.a - 1.Y 1.a / N)^2 / (a.a - (1.a)^2 / N + eps_mle) for each hypothesis.
+
+    Y (W,N) observations, A (W,H,N) predictions a(theta), mask (W,N) bool: which samples count (N is
+    then the number of True entries per world). Returns (W,H) float64; 0 where a world has no samples.
+    nonnegative: score 0 where the centred correlation is negative (fitted emission scale < 0).
+    The numerator is evaluated as (Y - mean Y) . a, the same quantity without cancellation.
+    """
+    Y = np.asarray(Y, dtype=float)
+    A = np.asarray(A)
+    if Y.ndim != 2 or A.ndim != 3 or A.shape[0] != Y.shape[0] or A.shape[2] != Y.shape[1]:
+        raise ValueError(f"Y {Y.shape} and A {A.shape} must be (W,N) and (W,H,N)")
+    m = np.ones(Y.shape) if mask is None else np.asarray(mask, dtype=bool).astype(float)
+    n = m.sum(axis=1)                                                  # (W,)
+    safe_n = np.maximum(n, 1.0)
+    yc = (Y - (Y * m).sum(axis=1, keepdims=True) / safe_n[:, None]) * m
+    am = A * m[:, None, :]
+    num = np.einsum("wn,whn->wh", yc, am)
+    sa = am.sum(axis=2)
+    den = np.einsum("whn,whn->wh", am, am) - sa * sa / safe_n[:, None] + eps_mle
+    score = num * num / np.maximum(den, eps_mle)
+    if nonnegative:
+        score = np.where(num > 0.0, score, 0.0)
+    return np.where(n[:, None] > 0, score, 0.0)
+
+
+class MLE:
+    """Sliding-window MLE of the source position for `nworld` drones.
+
+    Call add() every control step (the wind filter needs every sample); `mask` selects the worlds
+    whose measurement enters the window (e.g. the detections, as in Algorithm 1's Phase 0).
+    """
+
+    def __init__(self, cfg: MLEConfig, plume_cfg: PlumeConfig, nworld: int = 1, bounds=None,
+                 sensor_cfg: SensorConfig | None = None, forward_cfg: ForwardConfig = ForwardConfig()):
+        check_int("nworld", nworld, 1)
+        self.cfg, self.nworld = cfg, int(nworld)
+        self.sensor_cfg = sensor_cfg or SensorConfig()
+        self.bounds = check_bounds(source_bounds(plume_cfg) if bounds is None else bounds)
+        self.forward = ForwardModel(plume_cfg, forward_cfg)
+        self.wind_filter = FractionalWindFilter(cfg.alpha, cfg.wind_history, self.nworld)
+        lo, hi = self.bounds[:, 0], self.bounds[:, 1]
+        self.coarse_spacing = (hi - lo) / np.asarray(cfg.coarse, dtype=float)
+        axes = [lo[i] + (np.arange(n) + 0.5) * self.coarse_spacing[i] for i, n in enumerate(cfg.coarse)]
+        self.coarse_grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)   # (Hc,3)
+        self.fine_spacing = self.coarse_spacing / 2.0 ** cfg.refine_levels
+        W, N, Hc = self.nworld, cfg.window, len(self.coarse_grid)
+        self._y = np.zeros((W, N))
+        self._r = np.zeros((W, N, 3))
+        self._u = np.zeros((W, N, 3))
+        self._a_coarse = np.zeros((W, Hc, N), dtype=np.float32)      # forward model, cached per slot
+        self._count = np.zeros(W, dtype=np.int64)                    # samples added since reset
+        self._dirty = np.zeros(W, dtype=bool)
+        self.theta = np.tile(self.bounds.mean(axis=1), (W, 1))
+        self.valid = np.zeros(W, dtype=bool)
+
+    @property
+    def filtered_wind(self) -> np.ndarray:
+        """The latest fractional-filtered wind (W,3) [m/s], Eq. (gl_weights)."""
+        return self.wind_filter.filtered.copy()
+
+    def reset(self, worlds=None) -> None:
+        idx = np.arange(self.nworld) if worlds is None else np.atleast_1d(np.asarray(worlds))
+        self.wind_filter.reset(idx)
+        for buf in (self._y, self._r, self._u, self._a_coarse):
+            buf[idx] = 0.0
+        self._count[idx] = 0
+        self._dirty[idx] = False
+        self.theta[idx] = self.bounds.mean(axis=1)
+        self.valid[idx] = False
+
+    def add(self, y, r, wind, mask=None) -> None:
+        """y (W,) [kg/m^3], r (W,3) [m], raw measured wind (W,3) [m/s], mask (W,) bool (None: all)."""
+        y, r = np.asarray(y, dtype=float), np.asarray(r, dtype=float)
+        if y.shape != (self.nworld,) or r.shape != (self.nworld, 3):
+            raise ConfigError(f"y {y.shape} and r {r.shape} must be ({self.nworld},) and ({self.nworld}, 3)")
+        u = self.wind_filter.update(wind)
+        mask = np.ones(self.nworld, bool) if mask is None else np.asarray(mask, dtype=bool)
+        idx = np.flatnonzero(mask & np.isfinite(y) & np.all(np.isfinite(r), axis=1))
+        if idx.size == 0:
+            return
+        slot = self._count[idx] % self.cfg.window
+        self._y[idx, slot], self._r[idx, slot], self._u[idx, slot] = y[idx], r[idx], u[idx]
+        grid = np.broadcast_to(self.coarse_grid, (idx.size,) + self.coarse_grid.shape)
+        self._a_coarse[idx, :, slot] = self.forward.predict(r[idx, None, :], u[idx], grid)[:, :, 0]
+        self._count[idx] += 1
+        self._dirty[idx] = True
+
+    def window(self) -> dict:
+        """The window in time order (oldest first, left-aligned): 'y' (W,N), 'r' (W,N,3),
+        'wind' (W,N,3) filtered winds, 'mask' (W,N) bool, 'count' (W,) filled entries."""
+        N = self.cfg.window
+        filled = np.minimum(self._count, N)
+        order = ((self._count - filled)[:, None] + np.arange(N)[None, :]) % N
+        take = lambda a: np.take_along_axis(a, order.reshape(order.shape + (1,) * (a.ndim - 2)), axis=1)
+        return {"y": take(self._y), "r": take(self._r), "wind": take(self._u),
+                "mask": np.arange(N)[None, :] < filled[:, None], "count": filled}
+
+    def detections(self) -> np.ndarray:
+        """Detections in each world's window, y - b > 3 sigma_e (W,) int."""
+        s = self.sensor_cfg
+        filled = np.minimum(self._count, self.cfg.window)
+        in_window = np.arange(self.cfg.window)[None, :] < filled[:, None]   # slots fill in order
+        return ((self._y - s.bias > s.detection_threshold) & in_window).sum(axis=1)
+
+    def estimate(self) -> tuple:
+        """-> (theta (W,3) [m], valid (W,) bool). Worlds without new samples keep their estimate;
+        valid is False while a window holds fewer than min_detections detections (theta then stays
+        at the last valid estimate, or the centre of the bounds)."""
+        self.valid = self.detections() >= self.cfg.min_detections
+        idx = np.flatnonzero(self.valid & self._dirty)
+        if idx.size:
+            self.theta[idx] = self._search(idx)
+            self._dirty[idx] = False
+        return self.theta.copy(), self.valid.copy()
+
+    def _search(self, idx: np.ndarray) -> np.ndarray:
+        """Coarse-to-fine maximisation of Eq. (proj_mle) for the worlds idx -> (len(idx), 3)."""
+        cfg = self.cfg
+        filled = np.minimum(self._count[idx], cfg.window)
+        mask = np.arange(cfg.window)[None, :] < filled[:, None]
+        Y, R, U = self._y[idx], self._r[idx], self._u[idx]
+        score = projected_correlation(Y, self._a_coarse[idx], cfg.eps_mle, mask, cfg.nonnegative)
+        k = min(cfg.refine_top, score.shape[1])
+        top = np.argsort(-score, axis=1)[:, :k]
+        centres = self.coarse_grid[top]                                    # (n,k,3)
+        best = centres[:, 0]
+        spacing = self.coarse_spacing.copy()
+        lo, hi = self.bounds[:, 0], self.bounds[:, 1]
+        evaluate = lambda cand: projected_correlation(Y, self.forward.predict(R, U, cand), cfg.eps_mle,
+                                                      mask, cfg.nonnegative)
+        for _ in range(cfg.refine_levels):
+            spacing = spacing / 2.0
+            cand = np.clip(centres[:, :, None, :] + _STENCIL * spacing, lo, hi).reshape(len(idx), -1, 3)
+            order = np.argsort(-evaluate(cand), axis=1)[:, :k]
+            centres = np.take_along_axis(cand, order[:, :, None], axis=1)
+        best = centres[:, 0]
+        for _ in range(cfg.polish_steps):        # hill-climb on the fine lattice to a local maximum
+            cand = np.clip(best[:, None, :] + _STENCIL * spacing, lo, hi)
+            step = np.argmax(evaluate(cand), axis=1)
+            if np.all(step == _CENTRE):
+                break
+            best = cand[np.arange(len(idx)), step]
+        return best
