@@ -1,0 +1,66 @@
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from gsl_mujoco.agents.train import Trainer, TrainSettings
+
+SMALL_SAC = {"hidden": (32, 32), "batch_size": 32, "learning_starts": 100, "buffer_size": 5000}
+
+
+def pendulum_vec(seed, n=2):
+    return SyncVectorEnv([lambda: gym.make("Pendulum-v1", max_episode_steps=50) for _ in range(n)],
+                         autoreset_mode=AutoresetMode.SAME_STEP)
+
+
+def settings(tmp_path, total, **kw):
+    return TrainSettings(out=str(tmp_path / "run"), total_steps=total, checkpoint_every=100,
+                         log_every=100, eval_every=10_000, eval_episodes=0, sac=SMALL_SAC, **kw)
+
+
+def test_short_run_moves_learning_signals_and_writes_artifacts(tmp_path):
+    tr = Trainer(settings(tmp_path, 400), pendulum_vec)
+    eta0 = tr.agent.eta
+    out = tr.run(progress_bar=False)
+    assert out["steps"] == 400
+    # one update per stored transition once the buffer holds learning_starts (2 envs: +-2)
+    assert abs(out["updates"] - (400 - SMALL_SAC["learning_starts"])) <= 2
+    assert tr.agent.eta != eta0                      # temperature adapts
+    run = tmp_path / "run"
+    assert {"checkpoint.pt", "progress.json", "settings.json", "policy.pt"} <= {p.name for p in run.iterdir()}
+    assert any((run / "tb").iterdir())
+    prog = json.loads((run / "progress.json").read_text())
+    assert len(prog["episodes"]) == 400 // 50      # 2 envs x 200 steps / 50-step episodes
+    # Only time-outs end Pendulum episodes: they must be stored as non-terminal (bootstrapped).
+    assert tr.buffer.state_dict()["terminated"][: len(tr.buffer)].sum() == 0
+
+
+def test_resume_continues_with_nothing_lost(tmp_path):
+    Trainer(settings(tmp_path, 300), pendulum_vec).run(progress_bar=False)
+    before = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=False)
+    tr = Trainer(settings(tmp_path, 500), pendulum_vec, resume=True)
+    assert tr.progress["steps"] == 300 and len(tr.buffer) == 300
+    for k, v in before["agent"]["actor"].items():
+        assert torch.equal(tr.agent.actor.state_dict()[k], v)
+    out = tr.run(progress_bar=False)
+    assert out["steps"] == 500 and len(tr.buffer) == 500
+    assert json.loads((tmp_path / "run" / "progress.json").read_text())["resumed"] == 1
+
+
+def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        Trainer(settings(tmp_path, 10), pendulum_vec, resume=True)
+
+
+def test_curriculum_init_copies_previous_policy(tmp_path):
+    first = Trainer(settings(tmp_path, 200), pendulum_vec)
+    first.run(progress_bar=False)
+    s = settings(tmp_path, 10, init_from=str(tmp_path / "run" / "checkpoint.pt"))
+    s.out = str(tmp_path / "run2")
+    second = Trainer(s, pendulum_vec)
+    obs = np.zeros((1, 3), dtype=np.float32)
+    assert np.allclose(second.agent.act(obs, deterministic=True), first.agent.act(obs, deterministic=True))
+    assert len(second.buffer) == 0
