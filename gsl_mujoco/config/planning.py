@@ -119,17 +119,18 @@ class SupervisorConfig:
     """Meta-supervisor, Eqs. (fusion, fusion_weight, w_kl, w_prox, w_void, w_action, blend) and the stagnation
     override (Sec. IV-B).
 
-    KL constants assume the detector's softmax temperature tau = 0.1 (KLConfig), at which two min-max
-    normalised buffers differing by 10 % noise give D_KL ~ 0.3 nat, independent buffers ~ 4 nat and a
-    mismatched single peak ~ 1/tau = 10 nat (measured, N_b = 20..50). Scale kappa_kl by tau/0.1 otherwise.
+    KL constants assume the detector's defaults (KLConfig: tau = 0.2, N_b = 50), at which two min-max normalised
+    buffers differing by 10 % noise give D_KL ~ 0.1 nat, independent uniform buffers ~ 1.6 nat, and sparse
+    buffers with mismatched peaks ~ 3.7 nat, below the bound ~ 1/tau = 5 nat (measured, medians of 500 draws).
+    Scale kappa_kl by tau / 0.2 (and b_kl alike) if tau changes.
     """
 
     d_sigma: float = 5.0          # midpoint of the fusion sigmoid [m]. ours: = d_conv; closer estimates agree
     sigma_scale: float = 1.0      # sigmoid argument is (d - d_sigma) / sigma_scale [m] (paper: unit logistic in m)
-    # Eq. (w_kl): onset at D_KL = b_kl / kappa_kl = 0.5 nat (above the 0.3 nat of a noisy but correct model);
-    # independent buffers (4 nat) give omega_kl = 0.83. ours.
-    kappa_kl: float = 0.5         # [1/nat]
-    b_kl: float = 0.25
+    # Eq. (w_kl): onset at D_KL = b_kl / kappa_kl = 0.25 nat (above the 0.1 nat of a noisy but correct model);
+    # independent buffers (1.6 nat) give omega_kl = 0.80, mismatched peaks (3.7 nat) 0.98. ours.
+    kappa_kl: float = 1.2         # [1/nat]
+    b_kl: float = 0.3
     # Eq. (w_prox): full authority within d_0, none beyond d_1 [m]. ours: d_0 = d_conv; d_1 = 25 m ~ 2 sigma_y of
     # the plume 30 m downwind, the width of the Gramian-bias basin around theta_hat.
     d_0: float = 5.0
@@ -171,9 +172,9 @@ class StateConfig:
 
     u_max_w: float = 5.0          # wind normalisation [m/s] (sim)
     v_max: float = 8.0            # planner speed normalisation [m/s] (paper V-A)
-    # Deadzone of Eq. (emgr_hint) [nat]. ours: = b_kl / kappa_kl, the 0.5 nat above a noisy correct model.
-    delta_h: float = 0.5
-    d_max: float = 10.0           # D_KL normalisation [nat]. ours: ~1/tau, the largest mismatch at tau = 0.1
+    # Deadzone of Eq. (emgr_hint) [nat]. ours: = b_kl / kappa_kl = 0.25 nat, above a noisy correct model (0.1 nat).
+    delta_h: float = 0.25
+    d_max: float = 5.0            # D_KL normalisation [nat]. ours: ~1/tau, the largest mismatch at tau = 0.2
     # Void-step normalisation [steps]. ours: 2 n_1, so the feature still tells "lost" from "long lost".
     n_max: int = 200
     # zeta_sc [1/(kg/m^3/m)^2]: zeta_tilde = 1/2 when tr W = 1/zeta_sc = 1e-6. ours: about the geometric middle
