@@ -35,7 +35,8 @@ def test_short_run_moves_learning_signals_and_writes_artifacts(tmp_path):
     prog = json.loads((run / "progress.json").read_text())
     assert len(prog["episodes"]) == 400 // 50      # 2 envs x 200 steps / 50-step episodes
     # Only time-outs end Pendulum episodes: they must be stored as non-terminal (bootstrapped).
-    assert tr.buffer.state_dict()["terminated"][: len(tr.buffer)].sum() == 0
+    assert tr.buffer.data["terminated"][: len(tr.buffer)].sum() == 0
+    assert tr.buffer.data["truncated"][: len(tr.buffer)].sum() == 400 // 50
 
 
 def test_resume_continues_with_nothing_lost(tmp_path):
