@@ -214,6 +214,35 @@ def column_density(xy, puff_pos, puff_sigma, puff_mass, top: float = math.inf) -
     return out
 
 
+class PointBuffer:
+    """Device buffers (nworld, P) for query points and results, reused for each P."""
+
+    def __init__(self, nworld: int, device: str):
+        self.nworld = nworld
+        self.device = device
+        self._arrays = {}
+
+    def get(self, name: str, n: int, dtype) -> wp.array:
+        key = (name, n)
+        if key not in self._arrays:
+            self._arrays[key] = wp.zeros((self.nworld, n), dtype=dtype, device=self.device)
+        return self._arrays[key]
+
+    def points(self, points) -> wp.array:
+        """Points (numpy (nworld,P,3) or Warp vec3 (nworld,P)) as a device vec3 array (nworld,P)."""
+        if isinstance(points, wp.array):
+            if points.ndim != 2 or points.shape[0] != self.nworld or points.dtype != wp.vec3:
+                raise ConfigError(f"points: Warp array {points.shape} / {points.dtype}, expected vec3 "
+                                  f"({self.nworld}, P)")
+            return points
+        p = np.asarray(points, np.float32)
+        if p.ndim != 3 or p.shape[0] != self.nworld or p.shape[2] != 3:
+            raise ConfigError(f"points has shape {p.shape}, expected ({self.nworld}, P, 3)")
+        buf = self.get("points", p.shape[1], wp.vec3)
+        buf.assign(p)
+        return buf
+
+
 class PuffSet:
     """The puffs of nworld independent plumes (Sec. II-B), in Warp arrays of shape (nworld, capacity):
     ``pos`` vec3 [m], ``age`` [s], ``active`` int32, ``mass`` [kg]."""
@@ -237,7 +266,7 @@ class PuffSet:
         self._src_prev = wp.zeros(self.nworld, dtype=wp.vec3, device=d)
         self._src_new = wp.zeros(self.nworld, dtype=wp.vec3, device=d)
         self._src_host = None
-        self._points = {}
+        self._buffers = PointBuffer(self.nworld, self.device)
         self._tau = as_fraction(cfg.release_interval)
         self._time = Fraction(0)
         self._steps = 0
@@ -323,33 +352,11 @@ class PuffSet:
     def concentration(self, points) -> np.ndarray:
         """C at points (numpy (nworld,P,3) or Warp vec3 (nworld,P)) -> numpy (nworld,P) [kg/m^3],
         Eq. (puff_conc_final)."""
-        pts = self._as_points(points)
+        pts = self._buffers.points(points)
         cfg = self.cfg
         wp.launch(_coef_kernel, dim=(self.nworld, self.capacity), device=self.device,
                   inputs=[self.age, self.active, self.mass, cfg.sigma0 ** 2, wp.vec3(*cfg.eddy_diffusivity),
                           self._coef])
-        out = self._points[("out", pts.shape[1])]
+        out = self._buffers.get("out", pts.shape[1], float)
         wp.launch(_conc_kernel, dim=pts.shape, device=self.device, inputs=[pts, self.pos, self._coef, out])
         return out.numpy().astype(np.float64)
-
-    def _as_points(self, points) -> wp.array:
-        """Points as a device vec3 array (nworld, P); host buffers are reused per P."""
-        if isinstance(points, wp.array):
-            if points.ndim != 2 or points.shape[0] != self.nworld or points.dtype != wp.vec3:
-                raise ConfigError(f"points: Warp array {points.shape} / {points.dtype}, expected vec3 "
-                                  f"({self.nworld}, P)")
-            self._buffer("out", points.shape[1], float)
-            return points
-        p = np.asarray(points, np.float32)
-        if p.ndim != 3 or p.shape[0] != self.nworld or p.shape[2] != 3:
-            raise ConfigError(f"points has shape {p.shape}, expected ({self.nworld}, P, 3)")
-        buf = self._buffer("in", p.shape[1], wp.vec3)
-        buf.assign(p)
-        self._buffer("out", p.shape[1], float)
-        return buf
-
-    def _buffer(self, kind: str, n: int, dtype) -> wp.array:
-        key = (kind, n)
-        if key not in self._points:
-            self._points[key] = wp.zeros((self.nworld, n), dtype=dtype, device=self.device)
-        return self._points[key]

@@ -1,0 +1,163 @@
+"""The plume world (paper Sec. II): stable-fluids wind + Lagrangian puffs + the source + a clock.
+
+One control step (cfg.control_dt): the source drifts (Stage 3 only), the puffs move in the current
+wind and are released on schedule from where the source is at their release time, then the wind
+takes cfg.fluid_substeps fluid steps. Everything per step stays on the Warp device.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from ..config import ConfigError, PlumeConfig, check_obstacles
+from ..warp_util import resolve_device
+from .grid import sample_vec3
+from .puffs import PointBuffer, PuffSet, derive_seeds, push_out
+from .wind import WindField
+
+# The source drifts horizontally only (ours: sources sit on or near the ground, z in [0, 12] m, where
+# a vertical OU walk would mostly be reflected at the ground; the paper gives no axis).
+DRIFT_AXES = (1.0, 1.0, 0.0)
+# Salt of the drift's RNG stream, independent of the puffs' and the wind's (ours).
+DRIFT_SEED_SALT = 0xD81F_7A11
+
+
+@wp.kernel
+def _drift_kernel(pos: wp.array(dtype=wp.vec3), home: wp.array(dtype=wp.vec3),
+                  seeds: wp.array(dtype=wp.int32), step: int, decay: float, noise: float,
+                  axes: wp.vec3, domain: wp.vec3, obstacles: wp.array2d(dtype=wp.vec4),
+                  counts: wp.array(dtype=wp.int32)):
+    """Exact OU transition theta <- theta_0 + e^{-k dt} (theta - theta_0) + s eta per drifting axis,
+    then clamped into the domain and pushed out of obstacles."""
+    w = wp.tid()
+    st = wp.rand_init(seeds[w], step)
+    ex = wp.randn(st)
+    ey = wp.randn(st)
+    ez = wp.randn(st)
+    h = home[w]
+    d = pos[w] - h
+    q = h + wp.cw_mul(axes, decay * d + noise * wp.vec3(ex, ey, ez)) + wp.cw_mul(wp.vec3(1.0) - axes, d)
+    q = wp.vec3(wp.clamp(q[0], 0.0, domain[0]), wp.clamp(q[1], 0.0, domain[1]), wp.clamp(q[2], 0.0, domain[2]))
+    pos[w] = push_out(q, obstacles, counts, w)
+
+
+@wp.kernel
+def _wind_at_kernel(velocity: wp.array4d(dtype=wp.vec3), h: wp.vec3, points: wp.array2d(dtype=wp.vec3),
+                    out: wp.array2d(dtype=wp.vec3)):
+    w, p = wp.tid()
+    out[w, p] = sample_vec3(velocity, w, points[w, p], h)
+
+
+class SourceDrift:
+    """Stage 3 moving source: d theta = -theta_OU (theta - theta_0) dt + sigma_OU dW (paper IV-D, V-A)
+    on the axes of DRIFT_AXES, seeded per world; ``position`` is a Warp vec3 array (nworld,)."""
+
+    def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu"):
+        self.cfg = cfg
+        self.nworld = int(nworld)
+        self.device = resolve_device(device)
+        self.position = wp.zeros(self.nworld, dtype=wp.vec3, device=self.device)
+        self._home = wp.zeros(self.nworld, dtype=wp.vec3, device=self.device)
+        self._seeds = wp.zeros(self.nworld, dtype=wp.int32, device=self.device)
+        self._obstacles = self._counts = None
+        self._steps = 0
+
+    def reset(self, seeds, sources, obstacles: wp.array, counts: wp.array) -> None:
+        """Start at sources (nworld,3), the OU mean; obstacles/counts are the wind's Warp arrays."""
+        self._seeds.assign(derive_seeds(seeds, DRIFT_SEED_SALT))
+        src = np.asarray(sources, np.float32).reshape(self.nworld, 3)
+        self._home.assign(src)
+        self.position.assign(src)
+        self._obstacles, self._counts = obstacles, counts
+        self._steps = 0
+
+    def step(self, dt: float) -> None:
+        k, s = self.cfg.drift_theta, self.cfg.drift_sigma
+        decay = math.exp(-k * dt)
+        noise = s * math.sqrt(dt) if k == 0.0 else s * math.sqrt(-math.expm1(-2.0 * k * dt) / (2.0 * k))
+        wp.launch(_drift_kernel, dim=self.nworld, device=self.device, inputs=[
+            self.position, self._home, self._seeds, self._steps, decay, noise, wp.vec3(*DRIFT_AXES),
+            wp.vec3(*self.cfg.domain), self._obstacles, self._counts])
+        self._steps += 1
+
+    def numpy(self) -> np.ndarray:
+        return self.position.numpy().astype(np.float64)
+
+
+class PlumeWorld:
+    """WindField + PuffSet + source (OU drift when cfg.source_drift) + clock, for nworld worlds."""
+
+    def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False):
+        self.cfg = cfg
+        self.nworld = int(nworld)
+        self.device = resolve_device(device)
+        self.wind = WindField(cfg, self.nworld, self.device, profile=profile)
+        self.puffs = PuffSet(cfg, self.nworld, self.device)
+        self.drift = SourceDrift(cfg, self.nworld, self.device)
+        self._buffers = PointBuffer(self.nworld, self.device)
+        self._steps = 0
+        self._seeds = np.zeros(self.nworld, np.int64)
+
+    def reset(self, seeds, sources, obstacles, counts, mean_speed=None, direction=None) -> None:
+        """New episode: seeds int (nworld,), sources (nworld,3) [m] inside the domain and outside every
+        obstacle, obstacles (nworld,K,4) rows (cx,cy,cz,r), counts (nworld,), wind as in WindField."""
+        src = np.asarray(sources, np.float64)
+        if src.shape != (self.nworld, 3):
+            raise ConfigError(f"sources has shape {src.shape}, expected ({self.nworld}, 3)")
+        obs = np.asarray(obstacles, np.float64)
+        cnt = np.asarray(counts).reshape(-1)
+        if obs.ndim != 3 or obs.shape[0] != self.nworld or obs.shape[2] != 4 or cnt.shape != (self.nworld,):
+            raise ConfigError(f"obstacles {obs.shape} / counts {cnt.shape}: expected ({self.nworld}, K, 4) "
+                              f"and ({self.nworld},)")
+        for w in range(self.nworld):
+            self.cfg.check_source(tuple(src[w]), f"sources[{w}]")
+            check_obstacles(obs[w, :int(cnt[w])], self.cfg.domain, source=tuple(src[w]),
+                            field_name=f"obstacles[{w}]")
+        self.wind.reset(seeds, obs, cnt, mean_speed=mean_speed, direction=direction)
+        self.drift.reset(seeds, src, self.wind.obstacles, self.wind.obstacle_counts)
+        self.puffs.reset(seeds, self.drift.position)
+        self._seeds = np.asarray(seeds, np.int64).reshape(self.nworld).copy()
+        self._steps = 0
+
+    def step(self) -> None:
+        """Advance every world by one control step cfg.control_dt."""
+        cfg = self.cfg
+        moving = cfg.source_drift
+        if moving:
+            self.drift.step(cfg.control_dt)
+        self.puffs.step(cfg.control_dt, self.wind, self.drift.position if moving else None)
+        for _ in range(cfg.fluid_substeps):
+            self.wind.step(cfg.fluid_dt)
+        self._steps += 1
+
+    def concentration(self, points) -> np.ndarray:
+        """C at points (nworld,P,3) -> (nworld,P) [kg/m^3], Eq. (puff_conc_final)."""
+        return self.puffs.concentration(points)
+
+    def wind_at(self, points) -> np.ndarray:
+        """Trilinear wind u at points (nworld,P,3) -> (nworld,P,3) [m/s]."""
+        pts = self._buffers.points(points)
+        out = self._buffers.get("wind", pts.shape[1], wp.vec3)
+        wp.launch(_wind_at_kernel, dim=pts.shape, device=self.device,
+                  inputs=[self.wind.velocity, self.wind.h, pts, out])
+        return out.numpy().astype(np.float64)
+
+    @property
+    def source(self) -> np.ndarray:
+        """Where each world's source is now, (nworld,3) [m]."""
+        return self.drift.numpy()
+
+    @property
+    def time(self) -> float:
+        """Seconds since reset: integer step count times control_dt."""
+        return self._steps * self.cfg.control_dt
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    @property
+    def seeds(self) -> np.ndarray:
+        return self._seeds.copy()
