@@ -183,3 +183,34 @@ def test_bad_inputs_are_rejected():
         planner.velocity(gauss, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)))
     with pytest.raises(ValueError, match="r has shape"):
         ObservabilityGramian(nworld=2).update(gauss, np.zeros((2, 2)), np.zeros((2, 3)))
+
+
+def test_planner_on_the_forward_model_reaches_a_correctly_estimated_source():
+    """With theta_hat = theta (no Gramian bias) the E-optimal planner flies from 40 m downwind to within
+    d_conv = 5 m of the source on the estimators' plume model, whatever the wind direction."""
+    from gsl_mujoco.config import PlumeConfig
+    from gsl_mujoco.estimation.forward import ForwardModel
+
+    fm = ForwardModel(PlumeConfig())
+    rng = np.random.default_rng(1)
+    n = 12
+    ang = rng.uniform(0, 2 * np.pi, n)
+    down = np.column_stack([np.cos(ang), np.sin(ang), np.zeros(n)])
+    wind = 1.5 * down
+    theta = np.column_stack([rng.uniform(80, 176, n), rng.uniform(40, 88, n), rng.uniform(0, 12, n)])
+    r = theta + 40 * down + 5 * np.column_stack([-down[:, 1], down[:, 0], np.zeros(n)])
+    r[:, 2] = 28.0
+    conc = lambda p, t: fm.at(p, wind, t)
+    cfg = EMGRConfig()
+    gram, planner = ObservabilityGramian(cfg, n), EMGRPlanner(cfg)
+    closest = np.full(n, np.inf)
+    for _ in range(500):
+        gram.update(conc, r, theta)
+        v = planner.velocity(conc, r, theta, gram.W)
+        assert np.all(np.linalg.norm(v, axis=1) <= cfg.v_max + 1e-9)
+        r = r + v * cfg.dt
+        assert np.all(r[:, 2] >= 4.0 - 1e-9) and np.all(r[:, 2] <= 60.0 + 1e-9)
+        closest = np.minimum(closest, np.linalg.norm(r - theta, axis=1))
+    assert np.all(closest < 5.0)
+    assert np.all(np.linalg.eigvalsh(gram.W)[:, 0] > -1e-12 * np.trace(gram.W, axis1=1, axis2=2))  # PSD
+    assert np.all(gram.cumulative_max_singular >= np.linalg.eigvalsh(gram.W)[:, -1])        # Wc >= W

@@ -21,6 +21,9 @@ def test_fusion_limits_and_formula():
     assert w[2] == pytest.approx(0.5)                                # |gap| = 5 m = d_sigma: midpoint
     np.testing.assert_allclose(th[2], 0.5 * (mle[2] + pf[2]))
     assert w[3] == 0 and np.all(th[3] == mle[3])                     # PF inactive -> theta_mle
+    pf[3] = np.nan                                                   # an inactive PF's outputs are not read
+    th, w = sup.fuse(mle, pf, np.array([0.0, 0.0, 0.0, np.nan]), active)
+    assert w[3] == 0 and np.all(th[3] == mle[3]) and np.all(np.isfinite(th))
     # a large KL alone pulls toward the PF even when the estimates nearly agree
     th, w = sup.fuse(mle, mle + [1.0, 0.0, 0.0], np.full(4, 60.0), np.ones(4, bool))
     np.testing.assert_allclose(w, 1.0 - np.exp(-(CFG.kappa_kl * 60.0 - CFG.b_kl)))
@@ -115,3 +118,5 @@ def test_bad_inputs_are_rejected():
         sup.kl_weight([np.nan, 0.0])
     with pytest.raises(ValueError, match="theta_pf"):
         sup.fuse(np.zeros((2, 3)), np.zeros((3, 3)), np.zeros(2), np.ones(2, bool))
+    with pytest.raises(ValueError, match="theta_pf"):
+        sup.fuse(np.zeros((2, 3)), np.full((2, 3), np.nan), np.zeros(2), np.ones(2, bool))

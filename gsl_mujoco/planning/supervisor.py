@@ -53,19 +53,24 @@ class Supervisor:
     def fuse(self, theta_mle, theta_pf, d_kl, pf_active):
         """theta_hat (W, 3) of Eq. (fusion) and omega_fuse (W,) of Eq. (fusion_weight):
         omega_fuse = max(sigma((|theta_mle - theta_pf| - d_sigma) / sigma_scale), omega_kl) where the PF is
-        active, 0 (theta_hat = theta_mle) where it is not."""
+        active, 0 (theta_hat = theta_mle) where it is not; there theta_pf and d_kl are not read (may be nan)."""
         n = self.nworld
         mle = _array("theta_mle", theta_mle, (n, 3))
-        pf = _array("theta_pf", theta_pf, (n, 3))
         active = np.asarray(pf_active, dtype=bool).reshape(n)
+        pf = np.asarray(theta_pf, dtype=float)
+        d = np.asarray(d_kl, dtype=float)
+        if pf.shape != (n, 3) or d.shape != (n,):
+            raise ValueError(f"theta_pf {pf.shape} and d_kl {d.shape} must be ({n}, 3) and ({n},)")
+        pf = _array("theta_pf", np.where(active[:, None], pf, mle), (n, 3))
         gap = np.linalg.norm(mle - pf, axis=1)
-        w = np.maximum(sigmoid((gap - self.cfg.d_sigma) / self.cfg.sigma_scale), self.kl_weight(d_kl))
+        w = np.maximum(sigmoid((gap - self.cfg.d_sigma) / self.cfg.sigma_scale),
+                       self.kl_weight(np.where(active, d, 0.0)))
         w = np.where(active, w, 0.0)
         return (1.0 - w)[:, None] * mle + w[:, None] * pf, w
 
     # --- the handover signals ---
     def kl_weight(self, d_kl) -> np.ndarray:
-        """omega_kl = 1 - exp(-[kappa_kl D_KL - b_kl]^+), Eq. (w_kl)."""
+        """omega_kl = 1 - exp(-[kappa_kl D_KL - b_kl]^+), Eq. (w_kl); d_kl (W,) finite (0 where none yet)."""
         d = _array("d_kl", d_kl, (self.nworld,))
         return 1.0 - np.exp(-np.maximum(self.cfg.kappa_kl * d - self.cfg.b_kl, 0.0))
 
