@@ -26,7 +26,8 @@ class SACConfig:
     rho: float = 0.005                # Polyak rate: psi_bar <- rho psi + (1 - rho) psi_bar (ours: standard)
     batch_size: int = 256             # minibatch transitions per update (ours: standard SAC)
     buffer_size: int = 1_000_000      # replay capacity [transitions] (ours: standard SAC)
-    learning_starts: int = 5000       # transitions stored before the first update (ours)
+    # The next two are read by the training loop (agents/train.py, the benchmark), not by SACAgent.
+    learning_starts: int = 5000       # transitions stored (random actions) before the first update (ours)
     updates_per_step: float = 1.0     # gradient updates per stored transition (ours: standard SAC)
     eta_init: float = 0.2             # initial temperature eta (ours: Haarnoja's fixed-eta value)
     # Hard floor of eta (paper IV-C: "eta >= eta_min to prevent exploration collapse"; the value is
