@@ -51,10 +51,11 @@ class MLEConfig:
     # Sliding window of N measurements (ours; the paper gives no N: 100 samples = 10 s of flight at
     # 10 Hz, a crosswind pass through a plume ~20-40 m wide at 4-8 m/s).
     window: int = 100
-    # eps_mle of Eq. (proj_mle) [(kg/m^3)^2] (ours): the centred energy of a prediction whose samples
-    # vary by ~1e-5 kg/m^3 (a tenth of sigma_e) over the window; hypotheses that predict less
-    # variation than that along the path are discounted instead of winning by scale invariance.
-    eps_mle: float = 2e-8
+    # eps_mle of Eq. (proj_mle) [(kg/m^3)^2] (ours): the centred energy of a prediction varying by
+    # ~1e-6 kg/m^3 (1% of sigma_e) over the window. Hypotheses predicting less variation than that
+    # along the path are discounted instead of winning by the score's invariance to the scale of a;
+    # a larger value biases the estimate toward the path (hypotheses that predict more signal).
+    eps_mle: float = 1e-10
     # Keep the fitted scale of a(theta) non-negative: anti-correlated hypotheses score 0 (ours: the
     # projected correlation is the MLE of Y = beta a + c with free beta; an emission rate beta < 0
     # is unphysical, and Eq. (proj_mle)'s square would otherwise reward anti-correlation).
@@ -112,6 +113,8 @@ class ParticleFilterConfig:
     # (ours: a shrunk kernel as in regularised PFs, with a floor so the cloud never freezes).
     jitter_scale: float = 0.1            # [-]
     jitter_min: float = 0.25             # [m]
+    # Bins over the bounds for ParticleFilter.spatial_entropy (ours: the MLE's coarse cells).
+    entropy_bins: tuple = (32, 16, 4)
 
     def __post_init__(self):
         check_int("particles", self.particles, 2, 10_000_000)
@@ -120,6 +123,9 @@ class ParticleFilterConfig:
         check_range("model_error_rel", self.model_error_rel, 0.0)
         check_range("jitter_scale", self.jitter_scale, 0.0)
         check_range("jitter_min", self.jitter_min, 0.0)
+        check_vector("entropy_bins", self.entropy_bins, 3)
+        for i, n in enumerate(self.entropy_bins):
+            check_int(f"entropy_bins[{i}]", n, 1, 1000)
 
 
 @dataclass(frozen=True)

@@ -94,7 +94,8 @@ class ForwardModel:
         u = self._floor_speed(np.broadcast_to(u, r.shape)[:, None])   # (W,1,N,3)
         d = [r[:, None, :, i] - th[:, :, None, i] for i in range(3)]  # r - theta, each (W,H,N)
         zsum = r[:, None, :, 2] + th[:, :, None, 2]                   # r_z + theta_z, for the image
-        return self._plume(d, zsum, u).astype(np.float64)
+        with np.errstate(over="ignore", invalid="ignore"):            # absurd winds give inf/NaN, not noise
+            return self._plume(d, zsum, u).astype(np.float64)
 
     def at(self, points, wind, theta) -> np.ndarray:
         """points (W,P,3), wind (W,3), theta (W,3) -> C (W,P) [kg/m^3] for one hypothesis per world."""
@@ -106,7 +107,7 @@ class ForwardModel:
     # --- the model ---
     def _floor_speed(self, u: np.ndarray) -> np.ndarray:
         """Raise |u| to min_wind_speed, keeping the direction (+x for an exact zero)."""
-        speed = np.linalg.norm(u, axis=-1, keepdims=True)
+        speed = np.sqrt(np.sum(u.astype(np.float64) ** 2, axis=-1, keepdims=True)).astype(np.float32)
         vmin = self.cfg.min_wind_speed
         calm = np.zeros_like(u)
         calm[..., 0] = vmin

@@ -101,7 +101,8 @@ class MLE:
             raise ConfigError(f"y {y.shape} and r {r.shape} must be ({self.nworld},) and ({self.nworld}, 3)")
         u = self.wind_filter.update(wind)
         mask = np.ones(self.nworld, bool) if mask is None else np.asarray(mask, dtype=bool)
-        idx = np.flatnonzero(mask & np.isfinite(y) & np.all(np.isfinite(r), axis=1))
+        ok = np.isfinite(y) & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(u), axis=1)
+        idx = np.flatnonzero(mask & ok)
         if idx.size == 0:
             return
         slot = self._count[idx] % self.cfg.window

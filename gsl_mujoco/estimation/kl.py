@@ -1,0 +1,69 @@
+"""KL-divergence model-mismatch detector, Eqs. (softmax_kl, kl_mismatch) (paper III-A-3)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..config.estimation import KLConfig
+from .forward import ForwardModel
+
+__all__ = ["min_max", "kl_mismatch", "window_mismatch"]
+
+
+def _mask(x: np.ndarray, mask) -> np.ndarray:
+    m = np.ones(x.shape, bool) if mask is None else np.asarray(mask, dtype=bool)
+    if m.shape != x.shape:
+        raise ValueError(f"mask {m.shape} must match the buffers {x.shape}")
+    return m
+
+
+def min_max(x, mask=None) -> np.ndarray:
+    """(x - min) / (max - min) per world over the masked entries of x (W,Nb); constant rows -> 0.
+    Masked-out entries are returned as 0."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(f"x {x.shape} must be (W, Nb)")
+    m = _mask(x, mask)
+    lo = np.min(np.where(m, x, np.inf), axis=1, keepdims=True)
+    hi = np.max(np.where(m, x, -np.inf), axis=1, keepdims=True)
+    span = hi - lo
+    good = np.isfinite(span) & (span > 0)
+    out = (x - np.where(good, lo, 0.0)) / np.where(good, span, 1.0)
+    return np.where(m & good, out, 0.0)
+
+
+def _log_softmax(c: np.ndarray, tau: float, m: np.ndarray) -> np.ndarray:
+    z = np.where(m, c / tau, -np.inf)
+    top = np.max(z, axis=1, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    with np.errstate(divide="ignore"):
+        return z - top - np.log(np.sum(np.exp(z - top), axis=1, keepdims=True))
+
+
+def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
+    """D_KL(q || p) (W,) of Eq. (kl_mismatch), q = softmax(min_max(obs) / tau), p likewise from pred
+    (Eq. (softmax_kl)), over the masked entries of the buffers obs, pred (W,Nb). 0 for an empty row."""
+    obs, pred = np.asarray(obs, dtype=float), np.asarray(pred, dtype=float)
+    if obs.shape != pred.shape or obs.ndim != 2:
+        raise ValueError(f"obs {obs.shape} and pred {pred.shape} must both be (W, Nb)")
+    if not tau > 0:
+        raise ValueError(f"tau = {tau!r} must be > 0")
+    m = _mask(obs, mask)
+    log_q = _log_softmax(min_max(obs, m), tau, m)
+    log_p = _log_softmax(min_max(pred, m), tau, m)
+    terms = np.where(m, np.exp(log_q) * (log_q - log_p), 0.0)
+    return np.maximum(terms.sum(axis=1), 0.0)                          # >= 0 up to round-off
+
+
+def window_mismatch(window: dict, theta, forward: ForwardModel, cfg: KLConfig) -> np.ndarray:
+    """D_KL over the newest cfg.buffer samples of an MLE.window() dict, predicted at theta (W,3)
+    with each sample's filtered wind -> (W,)."""
+    count = np.asarray(window["count"])
+    nb = min(cfg.buffer, window["y"].shape[1])
+    start = np.maximum(count - nb, 0)
+    cols = start[:, None] + np.arange(nb)[None, :]                    # newest nb, left-aligned window
+    valid = cols < count[:, None]
+    cols = np.minimum(cols, window["y"].shape[1] - 1)
+    take = lambda a: np.take_along_axis(a, cols.reshape(cols.shape + (1,) * (a.ndim - 2)), axis=1)
+    theta = np.asarray(theta, dtype=float)
+    pred = forward.predict(take(window["r"]), take(window["wind"]), theta[:, None, :])[:, 0, :]
+    return kl_mismatch(take(window["y"]), pred, cfg.tau, valid)

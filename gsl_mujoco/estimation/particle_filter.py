@@ -1,0 +1,143 @@
+"""Bayesian particle filter over source positions, Eq. (pf_update) (paper III-A-2).
+
+Log-domain importance weights, ESS = 1 / sum w^2, systematic resampling with Gaussian jitter when
+ESS < threshold * N_p, estimate = weighted mean, entropy H = -sum w ln w; batched over worlds.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import ConfigError, PlumeConfig, SensorConfig
+from ..config._validate import check_int
+from ..config.estimation import ForwardConfig, ParticleFilterConfig
+from .forward import ForwardModel, check_bounds, source_bounds
+
+__all__ = ["ParticleFilter", "systematic_resample"]
+
+
+def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Indices (W,Np) drawn by systematic resampling of each row of weights (W,Np) (rows sum to 1).
+
+    One uniform offset per world; all worlds are searched at once by shifting row w of the
+    cumulative sums to [w, w + 1].
+    """
+    W, n = weights.shape
+    cum = np.cumsum(weights, axis=1)
+    cum /= cum[:, -1:]
+    cum[:, -1] = 1.0                                                  # guard against round-off
+    u = (rng.random((W, 1)) + np.arange(n)[None, :]) / n              # (W,Np) in [0,1)
+    offset = np.arange(W)[:, None]
+    flat = np.searchsorted((cum + offset).ravel(), (u + offset).ravel(), side="right")
+    return np.minimum(flat.reshape(W, n) - offset * n, n - 1)
+
+
+class ParticleFilter:
+    """Weighted particle ensemble {theta_i, w_i} per world over the box `bounds`."""
+
+    def __init__(self, cfg: ParticleFilterConfig, plume_cfg: PlumeConfig, nworld: int = 1, bounds=None,
+                 seed: int = 0, sensor_cfg: SensorConfig | None = None,
+                 forward_cfg: ForwardConfig = ForwardConfig()):
+        check_int("nworld", nworld, 1)
+        self.cfg, self.nworld = cfg, int(nworld)
+        self.sensor_cfg = sensor_cfg or SensorConfig()
+        self.bounds = check_bounds(source_bounds(plume_cfg) if bounds is None else bounds)
+        self.forward = ForwardModel(plume_cfg, forward_cfg)
+        self.rng = np.random.default_rng(seed)
+        W, n = self.nworld, cfg.particles
+        self.particles = np.zeros((W, n, 3))
+        self.weights = np.full((W, n), 1.0 / n)
+        self.resampled = np.zeros(W, dtype=bool)
+        self.reset()
+
+    # --- summaries ---
+    @property
+    def estimate(self) -> np.ndarray:
+        """theta_PF = sum_i w_i theta_i (W,3) [m]."""
+        return np.einsum("wn,wnc->wc", self.weights, self.particles)
+
+    @property
+    def entropy(self) -> np.ndarray:
+        """H = -sum_i w_i ln w_i (W,) [nats], 0 ln 0 = 0; ln N_p for uniform weights."""
+        w = self.weights
+        return -np.sum(np.where(w > 0, w * np.log(np.where(w > 0, w, 1.0)), 0.0), axis=1)
+
+    @property
+    def spatial_entropy(self) -> np.ndarray:
+        """Entropy (W,) [nats] of the posterior mass binned on the entropy_bins grid over the bounds:
+        ln(cells) for the uniform prior, 0 when one cell holds all mass. Unlike -sum w ln w (which
+        restarts at ln N_p after every resampling) it tracks the concentration of the posterior."""
+        nb = np.asarray(self.cfg.entropy_bins)
+        lo, hi = self.bounds[:, 0], self.bounds[:, 1]
+        cell = np.clip(((self.particles - lo) / (hi - lo) * nb).astype(np.int64), 0, nb - 1)
+        flat = (cell[..., 0] * nb[1] + cell[..., 1]) * nb[2] + cell[..., 2]
+        flat = flat + np.arange(self.nworld)[:, None] * int(nb.prod())
+        mass = np.bincount(flat.ravel(), self.weights.ravel(), self.nworld * int(nb.prod()))
+        mass = mass.reshape(self.nworld, -1)
+        return -np.sum(np.where(mass > 0, mass * np.log(np.where(mass > 0, mass, 1.0)), 0.0), axis=1)
+
+    @property
+    def ess(self) -> np.ndarray:
+        """Effective sample size 1 / sum_i w_i^2 (W,)."""
+        return 1.0 / np.sum(self.weights ** 2, axis=1)
+
+    # --- updates ---
+    def reset(self, worlds=None) -> None:
+        """Uniform prior over the bounds for the given worlds (all if None)."""
+        idx = np.arange(self.nworld) if worlds is None else np.atleast_1d(np.asarray(worlds))
+        lo, hi = self.bounds[:, 0], self.bounds[:, 1]
+        self.particles[idx] = self.rng.uniform(lo, hi, size=(idx.size, self.cfg.particles, 3))
+        self.weights[idx] = 1.0 / self.cfg.particles
+        self.resampled[idx] = False
+
+    def log_likelihood(self, y, r, wind) -> np.ndarray:
+        """ln p(y | theta_i) (W,Np): Eq. (pf_update)'s Gaussian on y - b - C(r; theta_i) with
+        sigma^2 = sigma_e^2 + model_error_abs^2 + (model_error_rel C)^2 (per particle)."""
+        c = self.forward.predict(r[:, None, :], wind, self.particles)[:, :, 0]          # (W,Np)
+        s = self.sensor_cfg
+        var = s.noise_std ** 2 + self.cfg.model_error_abs ** 2 + (self.cfg.model_error_rel * c) ** 2
+        var = np.maximum(var, 1e-30)
+        with np.errstate(over="ignore", invalid="ignore"):
+            res = (y[:, None] - s.bias) - c
+            ll = -0.5 * res * res / var - 0.5 * np.log(2.0 * math.pi * var)
+        return np.where(np.isnan(ll), -np.inf, ll)
+
+    def update(self, y, r, wind, mask=None) -> None:
+        """Weigh by one measurement y (W,) at r (W,3) in wind (W,3) for the masked worlds, then
+        resample those whose ESS fell below ess_threshold * N_p. A world whose likelihood is -inf
+        (or NaN) for every particle keeps its weights: the measurement explains nothing."""
+        y, r, wind = (np.asarray(a, dtype=float) for a in (y, r, wind))
+        if y.shape != (self.nworld,) or r.shape != (self.nworld, 3) or wind.shape != (self.nworld, 3):
+            raise ConfigError(f"y {y.shape}, r {r.shape}, wind {wind.shape} must be ({self.nworld},), "
+                              f"({self.nworld}, 3), ({self.nworld}, 3)")
+        mask = np.ones(self.nworld, bool) if mask is None else np.asarray(mask, dtype=bool)
+        self.resampled = np.zeros(self.nworld, dtype=bool)
+        idx = np.flatnonzero(mask & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(wind), axis=1))
+        if idx.size == 0:
+            return
+        ll = self.log_likelihood(y, r, wind)[idx]
+        with np.errstate(divide="ignore"):
+            logw = np.log(self.weights[idx]) + ll
+        top = np.max(logw, axis=1, keepdims=True)
+        ok = np.isfinite(top[:, 0])
+        top = np.where(ok[:, None], top, 0.0)
+        w = np.exp(logw - top)                                         # log-sum-exp normalisation
+        w /= np.where(ok, w.sum(axis=1), 1.0)[:, None]
+        self.weights[idx[ok]] = w[ok]
+        low = idx[ok][self.ess[idx[ok]] < self.cfg.ess_threshold * self.cfg.particles]
+        if low.size:
+            self._resample(low)
+
+    def _resample(self, idx: np.ndarray) -> None:
+        """Systematic resampling of worlds idx with Gaussian jitter, clipped to the bounds."""
+        est = np.einsum("wn,wnc->wc", self.weights[idx], self.particles[idx])
+        spread = np.sqrt(np.einsum("wn,wnc->wc", self.weights[idx],
+                                   (self.particles[idx] - est[:, None, :]) ** 2))           # (n,3)
+        std = np.maximum(self.cfg.jitter_min, self.cfg.jitter_scale * spread)
+        pick = systematic_resample(self.weights[idx], self.rng)
+        new = np.take_along_axis(self.particles[idx], pick[:, :, None], axis=1)
+        new += self.rng.normal(size=new.shape) * std[:, None, :]
+        self.particles[idx] = np.clip(new, self.bounds[:, 0], self.bounds[:, 1])
+        self.weights[idx] = 1.0 / self.cfg.particles
+        self.resampled[idx] = True

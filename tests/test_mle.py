@@ -1,0 +1,128 @@
+"""MLE by projected correlation, Eq. (proj_mle): hand-checked score, invariances, recovery of a
+known source from forward-model data along a survey, window bookkeeping."""
+import numpy as np
+import pytest
+
+from gsl_mujoco.config import ConfigError, MLEConfig, PlumeConfig, SensorConfig
+from gsl_mujoco.estimation.forward import ForwardModel
+from gsl_mujoco.estimation.mle import MLE, projected_correlation
+
+PLUME = PlumeConfig()
+
+
+def test_projected_correlation_hand_checked():
+    # Y = (1, 2, 4), a = (0, 1, 3): Y.a = 14, 1.Y = 7, 1.a = 4, a.a = 10, N = 3:
+    # num = (14 - 28/3)^2 = (14/3)^2, den = 10 - 16/3 = 14/3 -> score = 14/3.
+    Y = np.array([[1.0, 2.0, 4.0]])
+    A = np.array([[[0.0, 1.0, 3.0]]])
+    assert projected_correlation(Y, A, 0.0)[0, 0] == pytest.approx(14 / 3, rel=1e-12)
+    # eps_mle enters the denominator: 14/3 -> (196/9) / (14/3 + 1)
+    assert projected_correlation(Y, A, 1.0)[0, 0] == pytest.approx((196 / 9) / (14 / 3 + 1), rel=1e-12)
+
+
+def test_projected_correlation_invariances():
+    rng = np.random.default_rng(0)
+    Y = rng.normal(size=(3, 20))
+    A = rng.normal(size=(3, 6, 20))
+    s = projected_correlation(Y, A, 0.0)
+    np.testing.assert_allclose(projected_correlation(Y + 7.5, A, 0.0), s, rtol=1e-10)    # offset of Y
+    np.testing.assert_allclose(projected_correlation(2.5 * Y, A, 0.0), 6.25 * s, rtol=1e-10)  # scale^2
+    np.testing.assert_array_equal(np.argmax(projected_correlation(-3 * Y + 1, A, 0.0), 1), np.argmax(s, 1))
+    np.testing.assert_allclose(projected_correlation(Y, 4.0 * A - 2.0, 0.0), s, rtol=1e-10)  # scale of a
+    # a perfect prediction scores the full centred energy of Y, and beats every other hypothesis
+    A[:, 2] = 3.0 * Y + 1.0
+    best = projected_correlation(Y, A, 0.0)
+    np.testing.assert_allclose(best[:, 2], ((Y - Y.mean(1, keepdims=True)) ** 2).sum(1), rtol=1e-10)
+    assert np.all(np.argmax(best, 1) == 2)
+    # non-negative scale: an anti-correlated prediction scores 0
+    A[:, 3] = -Y
+    assert np.all(projected_correlation(Y, A, 0.0, nonnegative=True)[:, 3] == 0)
+
+
+def test_projected_correlation_mask_equals_dropping_samples():
+    rng = np.random.default_rng(1)
+    Y, A = rng.normal(size=(2, 12)), rng.normal(size=(2, 4, 12))
+    mask = np.zeros((2, 12), bool)
+    mask[:, :7] = True
+    np.testing.assert_allclose(projected_correlation(Y, A, 1e-3, mask),
+                               projected_correlation(Y[:, :7], A[:, :, :7], 1e-3), rtol=1e-12)
+
+
+def survey(nworld, seed):
+    """Sources, winds and a lawnmower of crosswind legs from 5 m upwind to 45 m downwind."""
+    rng = np.random.default_rng(seed)
+    src = np.stack([rng.uniform(60, 190, nworld), rng.uniform(40, 90, nworld), rng.uniform(0, 12, nworld)], 1)
+    ang = rng.uniform(-np.pi, np.pi, nworld)
+    wind = np.stack([1.5 * np.cos(ang), 1.5 * np.sin(ang), np.zeros(nworld)], 1)
+    ex = wind / 1.5
+    ey = np.stack([-ex[:, 1], ex[:, 0], np.zeros(nworld)], 1)
+    path = []
+    for leg, s in enumerate(np.linspace(-5, 45, 6)):
+        for c in np.linspace(-30, 30, 60) * (1 if leg % 2 == 0 else -1):
+            r = src + s * ex + c * ey
+            r[:, 2] = 3 + 2 * leg
+            path.append(r)
+    return src, wind, path
+
+
+def run_survey(mle, src, wind, path, noise, rng):
+    model = ForwardModel(PLUME)
+    for r in path:
+        y = model.at(r[:, None], wind, src)[:, 0] + SensorConfig().bias + noise * rng.normal(size=len(src))
+        mle.add(y, r, wind)
+    return mle.estimate()
+
+
+def test_recovers_source_noise_free_within_one_fine_cell():
+    src, wind, path = survey(6, seed=3)
+    mle = MLE(MLEConfig(alpha=0.0, window=len(path)), PLUME, nworld=6)
+    theta, valid = run_survey(mle, src, wind, path, 0.0, np.random.default_rng(0))
+    assert valid.all()
+    err = np.abs(theta - src)
+    print("noise-free |error| per axis [m]:", np.round(err, 2).tolist(), "fine cell:", mle.fine_spacing)
+    assert np.all(err <= mle.fine_spacing + 1e-9)
+
+
+def test_recovers_source_with_sensor_noise(capsys):
+    src, wind, path = survey(6, seed=3)
+    medians = {}
+    for noise in (1e-4, 3e-4, 1e-3):
+        mle = MLE(MLEConfig(alpha=0.0, window=len(path)), PLUME, nworld=6)
+        theta, valid = run_survey(mle, src, wind, path, noise, np.random.default_rng(1))
+        err = np.linalg.norm(theta - src, axis=1)
+        medians[noise] = float(np.median(err))
+        with capsys.disabled():
+            print(f"\nsigma_e = {noise:g} kg/m^3: localisation error [m] = {np.round(err, 2).tolist()}, "
+                  f"median {medians[noise]:.2f}")
+    assert medians[1e-4] < 2.0 and medians[3e-4] < 4.0 and medians[1e-3] < 10.0
+
+
+def test_validity_waits_for_detections_and_window_is_time_ordered():
+    cfg = MLEConfig(alpha=0.0, window=4, min_detections=2)
+    mle = MLE(cfg, PLUME, nworld=2)
+    b = SensorConfig().bias
+    wind = np.array([[1.5, 0, 0], [1.5, 0, 0]])
+    for k in range(6):
+        y = np.array([b + (1e-2 if k in (1, 4) else 0.0), b + 1e-2])
+        mle.add(y, np.full((2, 3), float(k)), wind, mask=np.array([True, k < 2]))
+        theta, valid = mle.estimate()
+        assert valid[0] == (k == 4)            # detections at k = 1 and 4 share the window only at k = 4
+        assert valid[1] == (k >= 1)
+    win = mle.window()
+    np.testing.assert_array_equal(win["count"], [4, 2])
+    np.testing.assert_array_equal(win["r"][0, :, 0], [2, 3, 4, 5])            # oldest first
+    np.testing.assert_array_equal(win["mask"][1], [True, True, False, False])
+    assert np.all(np.isfinite(theta)) and np.all(theta[:, 2] <= 12.0)
+    mle.reset([1])
+    assert mle.window()["count"][1] == 0 and not mle.estimate()[1][1]
+
+
+def test_bad_config_and_inputs():
+    with pytest.raises(ConfigError, match="alpha"):
+        MLEConfig(alpha=0.5)
+    with pytest.raises(ConfigError, match="window"):
+        MLEConfig(window=1)
+    with pytest.raises(ConfigError, match="bounds"):
+        MLE(MLEConfig(), PLUME, 1, bounds=((0, 10), (5, 5), (0, 1)))
+    with pytest.raises(ConfigError):
+        MLE(MLEConfig(), PLUME, 2).add(np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)))

@@ -1,0 +1,121 @@
+"""Particle filter, Eq. (pf_update): concentration on a synthetic source, ESS and resampling,
+robustness of the weights, systematic resampling."""
+import numpy as np
+import pytest
+
+from gsl_mujoco.config import ConfigError, ParticleFilterConfig, PlumeConfig, SensorConfig
+from gsl_mujoco.estimation.forward import ForwardModel
+from gsl_mujoco.estimation.particle_filter import ParticleFilter, systematic_resample
+
+PLUME = PlumeConfig()
+SENSOR = SensorConfig()
+
+
+def lawnmower(src, wind):
+    ex = wind / np.linalg.norm(wind, axis=1, keepdims=True)
+    ey = np.stack([-ex[:, 1], ex[:, 0], np.zeros(len(src))], 1)
+    for leg, s in enumerate(np.linspace(0, 40, 5)):
+        for c in np.linspace(-30, 30, 40) * (1 if leg % 2 == 0 else -1):
+            r = src + s * ex + c * ey
+            r[:, 2] = 4 + 2 * leg
+            yield r
+
+
+def test_concentrates_on_the_true_source():
+    rng = np.random.default_rng(0)
+    src = np.array([[100.0, 60.0, 4.0], [180.0, 40.0, 9.0]])
+    wind = np.array([[1.5, 0.4, 0.0], [-1.0, 1.2, 0.0]])
+    pf = ParticleFilter(ParticleFilterConfig(particles=3000), PLUME, nworld=2, seed=1)
+    model = ForwardModel(PLUME)
+    h0 = pf.entropy.copy()
+    np.testing.assert_allclose(h0, np.log(3000))
+    err0 = np.linalg.norm(pf.estimate - src, axis=1)
+    resampled = 0
+    for r in lawnmower(src, wind):
+        y = model.at(r[:, None], wind, src)[:, 0] + SENSOR.bias + SENSOR.noise_std * rng.normal(size=2)
+        pf.update(y, r, wind)
+        resampled += pf.resampled
+        assert np.all(np.isfinite(pf.weights)) and np.allclose(pf.weights.sum(1), 1)
+    err = np.linalg.norm(pf.estimate - src, axis=1)
+    print("PF posterior-mean error [m]:", err.round(2), "from", err0.round(1), "entropy", h0, "->", pf.entropy)
+    assert np.all(err < 3.0) and np.all(err < err0)
+    # the weight entropy -sum w ln w restarts at ln N_p after each resampling; the entropy of the
+    # binned posterior measures the concentration across resamplings
+    assert np.all(pf.spatial_entropy < np.log(32 * 16 * 4) - 4.0)
+    assert np.all(resampled > 0)
+    assert np.all(pf.particles >= pf.bounds[:, 0]) and np.all(pf.particles <= pf.bounds[:, 1])
+
+
+def test_ess_drops_and_resampling_restores_it():
+    src = np.array([[100.0, 60.0, 4.0]])
+    wind = np.array([[1.5, 0.0, 0.0]])
+    model = ForwardModel(PLUME)
+    path = [np.array([[100.0 + s, 60.0 + c, 6.0]]) for s in (10.0, 20.0) for c in np.linspace(-15, 15, 8)]
+    never = ParticleFilter(ParticleFilterConfig(particles=2000, ess_threshold=0.0), PLUME, 1, seed=2)
+    pf = ParticleFilter(ParticleFilterConfig(particles=2000, ess_threshold=0.5), PLUME, 1, seed=2)
+    ess, restored = [never.ess[0]], 0
+    for r in path:
+        y = model.at(r[:, None], wind, src)[:, 0] + SENSOR.bias
+        never.update(y, r, wind)
+        assert not never.resampled[0]
+        ess.append(never.ess[0])
+        pf.update(y, r, wind)
+        if pf.resampled[0]:
+            restored += 1
+            assert pf.ess[0] == pytest.approx(2000)
+        else:
+            assert pf.ess[0] >= 0.5 * 2000
+    assert ess[0] == pytest.approx(2000) and min(ess) < 0.1 * 2000    # the weights degenerate ...
+    assert restored >= 1                                               # ... and resampling restores ESS
+    pf.update(y, r, wind, mask=np.array([False]))           # masked: nothing changes, no resampling
+    assert not pf.resampled[0]
+
+
+@pytest.mark.parametrize("y", [1e300, -1e300, np.inf, -np.inf, np.nan, 1e6])
+def test_weights_never_nan_even_for_absurd_measurements(y):
+    pf = ParticleFilter(ParticleFilterConfig(particles=500), PLUME, nworld=2, seed=3)
+    r = np.array([[100.0, 60.0, 5.0], [np.nan, 60.0, 5.0]])
+    wind = np.array([[1.5, 0.0, 0.0], [1e30, 0.0, 0.0]])
+    for _ in range(3):
+        pf.update(np.array([y, y]), r, wind)
+        assert np.all(np.isfinite(pf.weights)) and np.allclose(pf.weights.sum(1), 1.0)
+        assert np.all(np.isfinite(pf.estimate)) and np.all(np.isfinite(pf.entropy))
+
+
+def test_weight_entropy_decreases_without_resampling():
+    src = np.array([[100.0, 60.0, 4.0]])
+    wind = np.array([[1.5, 0.0, 0.0]])
+    model = ForwardModel(PLUME)
+    pf = ParticleFilter(ParticleFilterConfig(particles=2000, ess_threshold=0.0), PLUME, 1, seed=5)
+    h = [pf.entropy[0]]
+    for c in np.linspace(-20, 20, 15):
+        r = np.array([[120.0, 60.0 + c, 6.0]])
+        pf.update(model.at(r[:, None], wind, src)[:, 0] + SENSOR.bias, r, wind)
+        h.append(pf.entropy[0])
+    assert h[0] == pytest.approx(np.log(2000)) and h[-1] < h[0] - 1.0
+    assert np.all(np.diff(h)[:3] < 0)
+
+
+def test_systematic_resampling_counts():
+    w = np.array([[0.5, 0.25, 0.25, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    idx = systematic_resample(w, np.random.default_rng(0))
+    np.testing.assert_array_equal(np.bincount(idx[0], minlength=4), [2, 1, 1, 0])
+    np.testing.assert_array_equal(idx[1], [2, 2, 2, 2])
+    rng = np.random.default_rng(1)
+    w = rng.random((3, 1000))
+    w /= w.sum(1, keepdims=True)
+    counts = np.stack([np.bincount(i, minlength=1000) for i in systematic_resample(w, rng)])
+    assert np.all(np.abs(counts - 1000 * w) < 1.0 + 1e-9)   # each count is floor or ceil of N w
+
+
+def test_reset_and_config_checks():
+    pf = ParticleFilter(ParticleFilterConfig(particles=100), PLUME, nworld=2, seed=4,
+                        bounds=((10, 20), (30, 40), (0, 5)))
+    assert np.all(pf.particles[..., 0] >= 10) and np.all(pf.particles[..., 0] <= 20)
+    pf.weights[1] = np.eye(100)[0]
+    pf.reset([1])
+    np.testing.assert_allclose(pf.weights[1], 0.01)
+    with pytest.raises(ConfigError, match="ess_threshold"):
+        ParticleFilterConfig(ess_threshold=1.5)
+    with pytest.raises(ConfigError, match="particles"):
+        ParticleFilterConfig(particles=1)
