@@ -11,7 +11,8 @@ NP = 2000
 
 def _inputs(n, rng):
     return dict(r=rng.uniform([0, 0, 4], [256, 128, 60], (n, 3)), wind=rng.normal(0, 4, (n, 3)),
-                c_tilde=rng.uniform(0, 1, n), c_det=rng.integers(0, 2, n), v_emgr=rng.uniform(-8, 8, (n, 3)) / np.sqrt(3),
+                c_tilde=rng.uniform(0, 1, n), c_det=rng.integers(0, 2, n),
+                v_emgr=rng.uniform(-8, 8, (n, 3)) / np.sqrt(3),
                 d_kl=rng.exponential(3, n), entropy=rng.uniform(0, np.log(NP), n),
                 n_void=rng.integers(0, 500, n), inv_trace=10 ** rng.uniform(4, 12, n))
 

@@ -1,4 +1,4 @@
-"""Constants of EMGR Gramians and planner (III-B), Phase 0 search, the meta-supervisor (IV-B) and the 15-D state (IV-A-1).
+"""Constants of the EMGR Gramians and planner (III-B), Phase 0 search, meta-supervisor (IV-B), 15-D state (IV-A-1).
 
 Each default names its source: paper, sim (authors' simulator) or ours (with the reason).
 

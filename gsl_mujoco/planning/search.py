@@ -169,7 +169,8 @@ class Phase0Search:
         wind = np.asarray(wind, dtype=float)
         for name, a in (("r", r), ("wind", wind)):
             if a.shape != (self.nworld, 3) or not np.all(np.isfinite(a)):
-                raise ValueError(f"{name} has shape {a.shape} (or non-finite values), expected finite ({self.nworld}, 3)")
+                raise ValueError(f"{name} has shape {a.shape} (or non-finite values), "
+                                 f"expected finite ({self.nworld}, 3)")
         if not self._ready.all():
             raise RuntimeError(f"reset() worlds {np.flatnonzero(~self._ready).tolist()} before asking for velocities")
         step = cfg.v_max * cfg.dt
