@@ -154,35 +154,50 @@ def test_two_constraints_match_kkt_enumeration():
 
 
 # ---------------------------------------------------------------- feasibility
+def add_traps(rng, u, r, obs, counts, n):
+    """Worlds 0..n-1: the drone between two spheres on opposite sides, both nearer than delta_s,
+    so u^T e >= a_1 and -u^T e >= a_2 with a_1 + a_2 > 0 cannot both hold."""
+    e = rng.normal(size=(n, 3))
+    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    r[:n] = rng.uniform([60, 40, 20], [200, 90, 40], (n, 3))
+    for j, sign in enumerate((1.0, -1.0)):
+        rad = rng.uniform(5.0, 12.0, n)
+        obs[:n, j, :3] = r[:n] + sign * (rad + rng.uniform(0.0, CFG.delta_s - 0.2, n))[:, None] * e
+        obs[:n, j, 3] = rad
+    counts[:n] = np.maximum(counts[:n], 2)
+
+
 @pytest.mark.parametrize("backend", ["serial", "parallel"])
 def test_random_scenes_satisfy_every_barrier_or_report_infeasible_slack(backend):
     rng = np.random.default_rng(3)
-    w = 2000
+    w, n_trap = 2000, 50
     u, r, obs, counts = random_scene(rng, w)
+    add_traps(rng, u, r, obs, counts, n_trap)
     u_safe, info = RCBF(dataclasses.replace(CFG, backend=backend), w).filter(u, r, obs, counts)
     h, grad, valid = barriers(r, obs, counts, CFG)
     rhs = rhs_of(h, grad, obs.shape[1])
     lhs = np.einsum("wmj,wj->wm", grad, u_safe)
     slack = info["slack"]
-    ok = np.where(valid, lhs >= rhs - slack[:, None] - TOL, True)
-    assert ok.all()
+    assert np.all(np.where(valid, lhs >= rhs - slack[:, None] - TOL, True))
+    # slack only where the barriers cannot hold together (LP check), and in every trap
     relaxed = np.flatnonzero(slack > CFG.slack_tol)
-    for i in relaxed:                            # slack only when the barriers cannot hold together
-        v = valid[i]
-        assert not rows_feasible(grad[i, v], rhs[i, v], u[i])
-    strict = np.flatnonzero(slack <= CFG.slack_tol)
-    assert np.all(np.where(valid[strict], lhs[strict] >= rhs[strict] - TOL, True))
+    assert set(range(n_trap)) <= set(relaxed.tolist())
+    for i in relaxed:
+        assert not rows_feasible(grad[i, valid[i]], rhs[i, valid[i]], u[i])
     # the speed bound holds unless it was dropped, and it is dropped only when it had to be
     inside = ~info["box_dropped"]
     assert np.all(np.abs(u_safe[inside]) <= CFG.v_max + TOL)
-    for i in np.flatnonzero(info["box_dropped"]):
-        v = valid[i]
-        assert not rows_feasible(grad[i, v], rhs[i, v], u[i], box=CFG.v_max)
-    # the sample covers all cases: free flight, corrections, and positions inside a margin
-    assert 0.2 * w < info["active"].sum() < 0.95 * w
-    assert (info["iterations"] == 0).sum() == (~info["active"]).sum() or np.all(
-        info["iterations"][~info["active"]] >= 0)
-    np.testing.assert_array_equal(u_safe[info["iterations"] == 0], u[info["iterations"] == 0])
+    dropped = np.flatnonzero(info["box_dropped"])
+    assert dropped.size > 20
+    for i in dropped:
+        assert not rows_feasible(grad[i, valid[i]], rhs[i, valid[i]], u[i], box=CFG.v_max)
+    # fast path: u_blend returned unchanged, and it satisfies every row exactly
+    fast = info["iterations"] == 0
+    assert 0.2 * w < fast.sum() < 0.9 * w
+    np.testing.assert_array_equal(u_safe[fast], u[fast])
+    assert np.all(np.where(valid[fast], lhs[fast] >= rhs[fast], True))
+    assert np.all(np.abs(u[fast]) <= CFG.v_max)
+    assert not info["active"][fast].any() and info["active"][~fast].all()
 
 
 def test_infeasible_pair_gives_the_analytic_slack():
@@ -303,3 +318,112 @@ def test_band_barriers_keep_z_inside_the_flight_band():
     assert np.all(h_min >= CFG.band_margin - 1e-6) and decay_ok
     assert np.all((r_end[:, 2] >= z_lo - 1e-6) & (r_end[:, 2] <= z_hi + 1e-6))
     np.testing.assert_allclose(r_end[:, 2], [z_lo, z_hi, z_lo, z_hi], atol=1e-2)   # settled at the edge
+
+
+# ---------------------------------------------------------------- warm start, batching, API
+def _approach_sequence(steps=60, w=12, seed=5):
+    """Inputs of a closed loop that flies at v_max into 3-5 spheres (the filter's hard case)."""
+    rng = np.random.default_rng(seed)
+    u, r, obs, counts = random_scene(rng, w)
+    target = np.where(np.arange(obs.shape[1])[None, :, None] < 1, obs[..., :3], 0.0).sum(axis=1)
+    f = RCBF(CFG, w)
+    seq = []
+    for _ in range(steps):
+        d = target - r
+        u = CFG.v_max * d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        seq.append((u, r.copy()))
+        u_safe, _ = f.filter(u, r, obs, counts)
+        r = r + CFG.dt * u_safe
+    return seq, obs, counts
+
+
+@pytest.mark.parametrize("backend", ["serial", "parallel"])
+def test_warm_start_equals_cold_start(backend):
+    seq, obs, counts = _approach_sequence()
+    w = len(counts)
+    warm = RCBF(dataclasses.replace(CFG, backend=backend), w)
+    cold = RCBF(dataclasses.replace(CFG, backend=backend, warm_start=False), w)
+    n_solved = 0
+    for u, r in seq:
+        a, ia = warm.filter(u, r, obs, counts)
+        b, ib = cold.filter(u, r, obs, counts)
+        np.testing.assert_allclose(a, b, atol=1e-7)
+        np.testing.assert_allclose(ia["slack"], ib["slack"], atol=1e-7)
+        n_solved += int((ia["iterations"] > 0).sum())
+    assert n_solved > 50
+
+
+def test_batched_equals_per_world_loop_and_backends_agree():
+    seq, obs, counts = _approach_sequence(steps=30)
+    w = len(counts)
+    batched = {be: RCBF(dataclasses.replace(CFG, backend=be), w) for be in ("serial", "parallel")}
+    single = [RCBF(CFG, 1) for _ in range(w)]
+    for u, r in seq:
+        outs = {be: f.filter(u, r, obs, counts) for be, f in batched.items()}
+        loop = [single[i].filter(u[i:i + 1], r[i:i + 1], obs[i:i + 1], counts[i:i + 1]) for i in range(w)]
+        u_loop = np.concatenate([o[0] for o in loop])
+        np.testing.assert_allclose(outs["serial"][0], u_loop, atol=1e-7)
+        np.testing.assert_allclose(outs["parallel"][0], u_loop, atol=1e-7)
+        for key in ("active", "box_dropped"):
+            np.testing.assert_array_equal(outs["serial"][1][key], np.concatenate([o[1][key] for o in loop]))
+        np.testing.assert_array_equal(outs["serial"][1]["min_barrier"],
+                                      np.concatenate([o[1]["min_barrier"] for o in loop]))
+
+
+def test_info_fields_shapes_and_types():
+    seq, obs, counts = _approach_sequence(steps=1, w=5)
+    u, r = seq[0]
+    u_safe, info = RCBF(CFG, 5).filter(u, r, obs, counts)
+    assert u_safe.shape == (5, 3) and u_safe.dtype == np.float64
+    assert set(info) == {"active", "correction", "min_barrier", "min_band", "slack", "box_dropped", "iterations"}
+    for v in info.values():
+        assert isinstance(v, np.ndarray) and v.shape == (5,)
+    np.testing.assert_allclose(info["correction"], np.linalg.norm(u_safe - u, axis=1))
+
+
+def test_lateral_walls_keep_the_drone_inside_the_domain():
+    cfg = dataclasses.replace(CFG, lateral_walls=True)
+    r = np.array([[1.0, 64.0, 30.0], [255.0, 127.2, 30.0]])
+    u = np.array([[-8.0, 0.0, 0.0], [8.0, 8.0, 0.0]])
+    u_safe, info = RCBF(cfg, 2).filter(u, r, np.zeros((2, 0, 4)), [0, 0])
+    # h = 1 m (0.5 m beyond the margin): u_x >= -gamma_b (1 - 0.5) + d_max
+    assert u_safe[0, 0] == pytest.approx(-cfg.gamma_b * 0.5 + cfg.d_max, abs=1e-7)
+    assert u_safe[1, 1] == pytest.approx(cfg.gamma_b * (0.8 - 0.5) - cfg.d_max, abs=1e-7)
+    assert info["min_band"][1] == pytest.approx(0.8)
+    u_open, _ = RCBF(CFG, 2).filter(u, r, np.zeros((2, 0, 4)), [0, 0])
+    np.testing.assert_array_equal(u_open, u)          # walls off by default: no lateral barrier
+
+
+@pytest.mark.parametrize("field, change, match", [
+    ("u_blend", lambda a: a.update(u=np.zeros((2, 2))), "u_blend has shape"),
+    ("u_blend", lambda a: a.update(u=np.full((2, 3), np.nan)), "u_blend holds non-finite"),
+    ("r", lambda a: a.update(r=np.zeros((3, 3))), "r has shape"),
+    ("r", lambda a: a.update(r=np.zeros(3)), "r has shape"),
+    ("obstacles", lambda a: a.update(obs=np.zeros((2, 2, 3))), "obstacles has shape"),
+    ("obstacles", lambda a: a.update(obs=np.zeros((2, 9, 4))), "obstacles has 9 slots"),
+    ("obstacles", lambda a: a["obs"].__setitem__((0, 0, 3), -1.0), "obstacles radius"),
+    ("obstacles", lambda a: a["obs"].__setitem__((0, 0, 0), np.nan), "obstacles holds non-finite"),
+    ("counts", lambda a: a.update(counts=np.array([1, 3])), "counts = .* must lie in"),
+    ("counts", lambda a: a.update(counts=np.array([1.5, 1.0])), "counts = .* must hold integers"),
+    ("counts", lambda a: a.update(counts=np.array([1])), "counts has shape"),
+])
+def test_bad_inputs_raise_naming_the_field(field, change, match):
+    args = {"u": np.zeros((2, 3)), "r": np.array([[10.0, 10.0, 10.0], [20.0, 20.0, 20.0]]),
+            "obs": np.array([[[50.0, 50.0, 20.0, 5.0], [0, 0, 0, 0]]] * 2), "counts": np.array([1, 1])}
+    change(args)
+    with pytest.raises(ConfigError, match=match):
+        RCBF(CFG, 2).filter(args["u"], args["r"], args["obs"], args["counts"])
+
+
+def test_bad_config_and_nworld_raise():
+    with pytest.raises(ConfigError, match="gamma_b"):
+        RCBFConfig(gamma_b=11.0)                      # gamma_b * dt = 1.1 > 1
+    with pytest.raises(ConfigError, match="backend"):
+        RCBFConfig(backend="gpu")
+    with pytest.raises(ConfigError, match="z_max"):
+        RCBFConfig(z_min=10.0, z_max=10.5)
+    with pytest.raises(ConfigError, match="slack_weight"):
+        RCBFConfig(slack_weight=0.5)
+    with pytest.raises(ValueError, match="nworld"):
+        RCBF(CFG, 0)
+    RCBFConfig(gamma_b=10.0)                          # gamma_b * dt = 1 is allowed
