@@ -1,0 +1,118 @@
+"""Evaluation of a method over many episodes: the rows of the paper's Table I and Table II.
+
+Episodes run in batches of worlds (``Mission(autoreset=False)``, one drone per plume world, the
+paper's setting). Per episode we keep the outcome, the final distance, the steps, the RCBF
+statistics and the distance-vs-tracking-step trace that Figs. 3 and 4 need.
+
+Conventions (paper V-B): "steps" are Phase 1 (tracking) steps, as in Table I, where the PF+KL
+baseline's median of 2000 is the tracking horizon T_max; the RCBF statistics of Table II are over
+Phase 1 steps (the paper reports them "across all episodes where plume was detected"). A violation
+is a step that ends with the drone inside an obstacle (h(r) < 0) or outside the flight band.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from gsl_mujoco.mission import Mission
+
+from .policies import ONBOARD_METHOD, make_policy
+
+
+def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: int = 0,
+                 vehicle: str = "kinematic", batch: int = 16, policy_file=None, device: str = "cpu",
+                 progress: bool = True, mission_kwargs: dict | None = None) -> list:
+    """Fly `episodes` episodes; one record (dict) per episode, in episode order."""
+    from tqdm import tqdm
+
+    policy = make_policy(method, stage, policy_file, seed=seed)
+    records: list = []
+    bar = tqdm(total=episodes, unit="episode", desc=f"{method} {stage}", disable=not progress)
+    first = 0
+    while first < episodes:
+        n = min(batch, episodes - first)
+        batch_seed = seed * 100_003 + first
+        mission = Mission(stage, nplume=n, method=ONBOARD_METHOD[method], vehicle=vehicle, device=device,
+                          seed=batch_seed, autoreset=False, **(mission_kwargs or {}))
+        records.extend(_fly(mission, policy, batch_seed, first, bar))
+        first += n
+    bar.close()
+    return records
+
+
+def _fly(mission: Mission, policy, batch_seed: int, first: int, bar) -> list:
+    W = mission.nworld
+    obs = mission.reset()
+    trace = [[] for _ in range(W)]
+    stats = {k: np.zeros(W) for k in ("active", "phase1", "violations")}
+    max_corr = np.zeros(W)
+    min_h = np.full(W, np.inf)
+    final = np.full(W, np.nan)
+    t0 = time.perf_counter()
+    z_lo, z_hi = mission.task.flight_band
+    while not mission.all_done:
+        live = ~mission.done
+        obs, _, term, trunc, info = mission.step(policy(obs))
+        tracking = live & (info["phase"] == 1)
+        for i in np.flatnonzero(tracking):
+            trace[i].append(float(info["distance"][i]))
+        stats["phase1"] += tracking
+        stats["active"] += tracking & info["rcbf_active"]
+        max_corr = np.where(tracking, np.maximum(max_corr, info["rcbf_correction"]), max_corr)
+        min_h = np.where(tracking, np.minimum(min_h, info["clearance"]), min_h)
+        r_z = mission.vehicle.position[:, 2]
+        bad = (info["clearance"] < 0) | (r_z < z_lo - 1e-6) | (r_z > z_hi + 1e-6)
+        stats["violations"] += live & bad
+        ended = live & (term | trunc)
+        final[ended] = info["distance"][ended]
+        bar.update(int(ended.sum()))
+    wall = time.perf_counter() - t0
+    out = []
+    for i in range(W):
+        out.append({"episode": first + i, "seed": batch_seed, "world": i,
+                    "outcome": str(mission.outcome[i]), "final_distance": float(final[i]),
+                    "steps": int(stats["phase1"][i]), "total_steps": int(mission.steps[i]),
+                    "detected": bool(stats["phase1"][i] > 0),
+                    "rcbf_active_steps": int(stats["active"][i]), "max_correction": float(max_corr[i]),
+                    "min_barrier": float(min_h[i]), "violations": int(stats["violations"][i]),
+                    "trace": trace[i], "wall_time_s": wall / W})
+    return out
+
+
+def summarize(records: list) -> dict:
+    """The Table I and Table II figures of a list of episode records."""
+    n = len(records)
+    dist = np.array([r["final_distance"] for r in records])
+    steps = np.array([r["steps"] for r in records])
+    phase1 = sum(r["steps"] for r in records)
+    finite_h = [r["min_barrier"] for r in records if math.isfinite(r["min_barrier"])]
+    return {
+        "episodes": n,
+        "success_rate": float(np.mean([r["outcome"] == "success" for r in records])) if n else float("nan"),
+        "collision_rate": float(np.mean([r["outcome"] == "collision" for r in records])) if n else float("nan"),
+        "detection_rate": float(np.mean([r["detected"] for r in records])) if n else float("nan"),
+        "median_final_distance": float(np.median(dist)),
+        "p5_final_distance": float(np.percentile(dist, 5)),
+        "p95_final_distance": float(np.percentile(dist, 95)),
+        "median_steps": float(np.median(steps)),
+        "median_total_steps": float(np.median([r["total_steps"] for r in records])),
+        "rcbf_active_fraction": sum(r["rcbf_active_steps"] for r in records) / phase1 if phase1 else 0.0,
+        "max_correction": max((r["max_correction"] for r in records), default=0.0),
+        "min_barrier": min(finite_h) if finite_h else float("inf"),
+        "violations": int(sum(r["violations"] for r in records)),
+    }
+
+
+def table_rows(label: str, s: dict) -> tuple:
+    """Markdown rows of Table I and Table II for one method."""
+    t1 = (f"| {label} | {100 * s['success_rate']:.1f}% | {s['median_final_distance']:.1f} "
+          f"[{s['p5_final_distance']:.1f}, {s['p95_final_distance']:.1f}] m | {s['median_steps']:.0f} |")
+    t2 = (f"| {label} | {100 * s['rcbf_active_fraction']:.1f}% | {s['max_correction']:.2f} | "
+          f"{s['min_barrier']:.2f} m | {s['violations']} |")
+    return t1, t2
+
+
+TABLE1_HEADER = "| Method | Success | Med. Dist. [5th, 95th] | Med. Steps |\n|---|---|---|---|"
+TABLE2_HEADER = "| Method | Active | Max Corr. | Min h(r) | Violations |\n|---|---|---|---|---|"

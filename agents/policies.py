@@ -1,0 +1,65 @@
+"""The methods that can fly a mission: the paper's two baselines and the residual SAC agent.
+
+A method is the onboard configuration (``gsl_mujoco.autonomy.METHODS``) plus a policy that maps the
+15-D states (W,15) to actions (W,3) in [-1,1]. The baselines ignore the action (omega_act = 0):
+
+  emgr         Table I "MLE+EMGR"          Phase 0, then the EMGR planner through the RCBF
+  emgr-pf-kl   Table I "MLE+EMGR+PF+KL"    the same with the PF fused in by the KL detector
+  sac          Table I "Stage N"           the residual SAC policy blended by the meta-supervisor
+  random       the sac stack with uniformly random actions (a sanity floor)
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from gsl_mujoco.config import ConfigError, SACConfig
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+METHOD_NAMES = ("emgr", "emgr-pf-kl", "sac", "random")
+ONBOARD_METHOD = {"emgr": "emgr", "emgr-pf-kl": "emgr-pf-kl", "sac": "sac", "random": "sac"}
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+def shipped_policy_path(stage: str) -> Path:
+    """The trained policy shipped for a stage ('stage1'..'stage3')."""
+    return CHECKPOINT_DIR / f"{stage}.pt"
+
+
+def load_actor(path, device: str = "cpu"):
+    """The deterministic actor of a policy file written by Trainer.export_policy."""
+    from .sac import Actor
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"policy file {path} does not exist (train one with `gsl train`, or pass "
+                                f"--policy-file); shipped policies: {sorted(p.name for p in CHECKPOINT_DIR.glob('*.pt'))}")
+    blob = torch.load(path, map_location=device, weights_only=True)
+    cfg = SACConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in blob["sac"].items()})
+    actor = Actor(blob["obs_dim"], blob["act_dim"], cfg).to(device)
+    actor.load_state_dict(blob["actor"])
+    actor.eval()
+    return actor
+
+
+def make_policy(method: str, stage: str = "stage1", policy_file=None, seed: int = 0,
+                device: str = "cpu") -> Policy:
+    """The action function of a method (see the module docstring)."""
+    if method not in METHOD_NAMES:
+        raise ConfigError(f"method = {method!r} is not one of {list(METHOD_NAMES)}")
+    if method in ("emgr", "emgr-pf-kl"):
+        return lambda obs: np.zeros((len(obs), 3), np.float32)
+    if method == "random":
+        rng = np.random.default_rng(seed)
+        return lambda obs: rng.uniform(-1.0, 1.0, size=(len(obs), 3)).astype(np.float32)
+    actor = load_actor(policy_file or shipped_policy_path(stage), device)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return actor.deterministic(torch.as_tensor(obs, dtype=torch.float32, device=device)).cpu().numpy()
+
+    return act

@@ -1,0 +1,50 @@
+"""``gsl eval``: fly a method over many episodes and print the paper's Table I and II rows."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+NAME = "eval"
+HELP = "evaluate a method (emgr, emgr-pf-kl, sac, random) on a stage: Table I/II rows and JSON"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from gsl_mujoco.agents.policies import METHOD_NAMES
+
+    parser.add_argument("--method", choices=METHOD_NAMES, default="sac")
+    parser.add_argument("--stage", type=int, choices=(1, 2, 3), default=1)
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--vehicle", choices=("kinematic", "quadrotor"), default="kinematic")
+    parser.add_argument("--batch", type=int, default=16, help="episodes flown at once (worlds)")
+    parser.add_argument("--policy-file", type=Path, default=None,
+                        help="policy for --method sac (default: the shipped policy of the stage)")
+    parser.add_argument("--device", default="cpu", help="plume device: cpu or cuda")
+    parser.add_argument("--json", type=Path, default=None, help="write summary + episodes to this file")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def run(args) -> int:
+    from gsl_mujoco.agents.evaluate import TABLE1_HEADER, TABLE2_HEADER, run_episodes, summarize, table_rows
+
+    if args.episodes < 1:
+        print(f"--episodes = {args.episodes} must be >= 1", file=sys.stderr)
+        return 2
+    stage = f"stage{args.stage}"
+    records = run_episodes(args.method, stage, args.episodes, args.seed, args.vehicle, args.batch,
+                           args.policy_file, args.device, progress=not args.no_progress)
+    summary = summarize(records)
+    label = f"{args.method} ({stage}, {args.vehicle})"
+    t1, t2 = table_rows(label, summary)
+    print("Table I\n" + TABLE1_HEADER + "\n" + t1 + "\n\nTable II\n" + TABLE2_HEADER + "\n" + t2)
+    if args.json is not None:
+        out = {"method": args.method, "stage": stage, "vehicle": args.vehicle, "seed": args.seed,
+               **summary, "records": records}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.json.with_name(f".{args.json.name}.tmp")
+        tmp.write_text(json.dumps(out, indent=1))
+        tmp.replace(args.json)
+        print(f"wrote {args.json}", file=sys.stderr)
+    return 0

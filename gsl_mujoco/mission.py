@@ -1,0 +1,207 @@
+"""Batched missions: many drones flying the paper's episode (Algorithm 1) in many plume worlds at once.
+
+``Mission`` steps ``nplume`` Warp plume worlds and ``nplume * drones_per_plume`` drones in one call:
+plume (wind + puffs), sensor, vehicle, the onboard autonomy and the RCBF, the rewards of
+Sec. IV-F and the episode rules (success within d_conv, collision, the T_s / T_max budgets).
+
+The drone never changes the gas, so one plume world can host several drones; with
+``drones_per_plume = 1`` (the paper's setting) every drone has its own world.
+
+Two ways to run:
+- ``autoreset=True`` (training): an ended drone episode restarts at once (gymnasium's SAME_STEP
+  convention: ``info["final_obs"]`` holds the last observation) by respawning the drone in its
+  plume world; every ``plume_period`` steps all plume worlds are re-sampled (new source, obstacles
+  and wind), which truncates the episodes then in flight (time-outs bootstrap, so SAC loses nothing).
+- ``autoreset=False`` (evaluation): one episode per drone from a fresh plume; ended drones are
+  frozen (their actions ignored, nothing more recorded) until ``all_done``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .autonomy import AutonomyConfig, Onboard
+from .config import ConfigError, PlumeConfig, RewardConfig, TaskConfig, stage_config
+from .config._validate import check_int
+from .plume.world import PlumeWorld
+from .rewards import posterior_shift, step_reward
+from .scene import sample_episode, sample_spawn
+from .sensing import Sensor
+from .vehicle import make_vehicle
+
+OUTCOMES = ("success", "collision", "timeout", "resampled")
+
+
+class Mission:
+    """`nplume` plume worlds x `drones_per_plume` drones; arrays over drones have leading axis W."""
+
+    def __init__(self, stage: str | TaskConfig = "stage1", nplume: int = 1, drones_per_plume: int = 1,
+                 method: str = "sac", vehicle: str | None = None, device: str = "cpu", seed: int = 0,
+                 autoreset: bool = True, plume_period: int | None = None,
+                 plume_cfg: PlumeConfig | None = None, autonomy_cfg: AutonomyConfig | None = None,
+                 reward_cfg: RewardConfig | None = None, model=None):
+        check_int("nplume", nplume, 1)
+        check_int("drones_per_plume", drones_per_plume, 1)
+        task = stage if isinstance(stage, TaskConfig) else stage_config(stage)
+        if vehicle is not None:
+            task = task.replace(vehicle=vehicle)
+        self.task = task
+        self.plume_cfg = task.plume_config(plume_cfg)
+        task.check_domain(self.plume_cfg)
+        self.nplume, self.dpp = int(nplume), int(drones_per_plume)
+        self.nworld = W = self.nplume * self.dpp
+        self.plume_of = np.repeat(np.arange(self.nplume), self.dpp)        # drone -> its plume world
+        self.autoreset = bool(autoreset)
+        self.plume_period = int(plume_period or task.episode_steps)
+        check_int("plume_period", self.plume_period, 1)
+        self.reward_cfg = reward_cfg or RewardConfig()
+        self.autonomy_cfg = autonomy_cfg or AutonomyConfig(flight_band=tuple(task.flight_band), v_max=task.v_max)
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(seed)
+        self.plume = PlumeWorld(self.plume_cfg, self.nplume, device)
+        self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=seed)
+        self.vehicle = make_vehicle(task.vehicle_config(self.plume_cfg), W, model)
+        self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg, seed=seed)
+        self.obstacles = np.zeros((self.nplume, self.plume_cfg.max_obstacles, 4))
+        self.counts = np.zeros(self.nplume, dtype=np.int64)
+        self.steps = np.zeros(W, dtype=np.int64)        # control steps of the current episode
+        self.done = np.zeros(W, dtype=bool)             # evaluation mode: episode over
+        self.outcome = np.full(W, "", dtype=object)
+        self.plume_steps = 0
+        self.obs = np.zeros((W, 15), np.float32)
+
+    # --- geometry helpers ---
+    def _per_plume(self, x: np.ndarray) -> np.ndarray:
+        """(W, ...) drone rows -> (nplume, dpp, ...) for the plume's batched queries."""
+        return x.reshape((self.nplume, self.dpp) + x.shape[1:])
+
+    def wind_at_drones(self, r: np.ndarray) -> np.ndarray:
+        return self.plume.wind_at(self._per_plume(r)).reshape(self.nworld, 3)
+
+    def concentration_at_drones(self, r: np.ndarray) -> np.ndarray:
+        return self.plume.concentration(self._per_plume(r)).reshape(self.nworld)
+
+    @property
+    def source(self) -> np.ndarray:
+        """True source of each drone's plume (W,3) [m] (privileged: rewards and metrics only)."""
+        return self.plume.source[self.plume_of]
+
+    def distance_to_source(self) -> np.ndarray:
+        return np.linalg.norm(self.vehicle.position - self.source, axis=1)
+
+    def obstacle_clearance(self, r: np.ndarray) -> np.ndarray:
+        """Distance from each drone centre to the nearest obstacle surface (W,) [m] (inf without any)."""
+        obs = self.obstacles[self.plume_of]                               # (W,K,4)
+        d = np.linalg.norm(r[:, None, :] - obs[:, :, :3], axis=2) - obs[:, :, 3]
+        valid = np.arange(obs.shape[1])[None, :] < self.counts[self.plume_of][:, None]
+        return np.where(valid, d, np.inf).min(axis=1)
+
+    # --- episodes ---
+    def reset(self) -> np.ndarray:
+        """Re-sample every plume world and spawn every drone; returns the first observations (W,15)."""
+        self._resample_plumes()
+        self.steps[:] = 0
+        self.done[:] = False
+        self.outcome[:] = ""
+        spawns = np.stack([self._spawn(self.plume_of[i]) for i in range(self.nworld)])
+        self._start(np.arange(self.nworld), spawns)
+        return self.obs.copy()
+
+    def _resample_plumes(self) -> None:
+        layouts = [sample_episode(self.rng, self.task, self.plume_cfg) for _ in range(self.nplume)]
+        self.obstacles[:] = 0.0
+        for p, lay in enumerate(layouts):
+            k = len(lay["obstacles"])
+            self.obstacles[p, :k] = lay["obstacles"]
+            self.counts[p] = k
+        seeds = self.rng.integers(0, 2**31 - 1, size=self.nplume)
+        self.plume.reset(seeds, np.stack([lay["source"] for lay in layouts]), self.obstacles, self.counts)
+        for _ in range(self.task.plume_warmup_steps):
+            self.plume.step()
+        self.plume_steps = 0
+
+    def _spawn(self, plume: int) -> np.ndarray:
+        return sample_spawn(self.rng, self.plume.source[plume], self.obstacles[plume, :self.counts[plume]],
+                            self.task, self.plume_cfg)
+
+    def _start(self, idx: np.ndarray, spawns: np.ndarray) -> None:
+        """Begin episodes of drones idx at spawns: vehicle, autonomy, and the first observation."""
+        r0 = self.vehicle.position.copy()
+        r0[idx] = spawns
+        seeds = self.rng.integers(0, 2**31 - 1, size=self.nworld)
+        self.vehicle.reset(r0, seeds, worlds=idx)
+        self.onboard.reset(r0, idx)
+        self.steps[idx] = 0
+        r = self.vehicle.position
+        y = self.sensor.measure(self.concentration_at_drones(r))
+        self.obs[idx] = self.onboard.initial_state(r, self.wind_at_drones(r), y)[idx]
+
+    def step(self, actions) -> tuple:
+        """One control step of every drone: (obs, reward, terminated, truncated, info), arrays over W."""
+        cfg, task = self.reward_cfg, self.task
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != (self.nworld, 3):
+            raise ConfigError(f"actions has shape {actions.shape}, expected ({self.nworld}, 3)")
+        live = ~self.done
+        r_prev = self.vehicle.position.copy()
+        particles_prev = self.onboard.pf.particles.copy()
+        weights_prev = self.onboard.pf.weights.copy()
+        u_safe, safety = self.onboard.act(actions, r_prev, self.obstacles[self.plume_of],
+                                          self.counts[self.plume_of])
+        learn_mask = (safety["phase"] == 1) & live
+        u_cmd = np.where(live[:, None], u_safe, 0.0)
+        r = self.vehicle.step(u_cmd, self.wind_at_drones(r_prev))
+        self.plume.step()
+        self.plume_steps += 1
+        self.steps[live] += 1
+        y = self.sensor.measure(self.concentration_at_drones(r))
+        obs = self.onboard.perceive(r, self.wind_at_drones(r), y)
+
+        # episode rules (paper IV-F, V-A)
+        theta = self.source
+        dist = np.linalg.norm(r - theta, axis=1)
+        clearance = self.obstacle_clearance(r)
+        success = live & (dist < task.d_conv)
+        collision = live & ~success & ((clearance < task.drone_radius) | (r[:, 2] < task.drone_radius))
+        phase = self.onboard.phase
+        search_out = (phase == 0) & (self.steps >= task.search_steps)
+        track_out = (phase == 1) & (self.onboard.phase1_steps >= task.tracking_steps)
+        timeout = live & ~success & ~collision & (search_out | track_out)
+        period_over = self.autoreset and self.plume_steps >= self.plume_period
+        resampled = live & ~success & ~collision & ~timeout & period_over
+        terminated = success | collision
+        truncated = timeout | resampled
+
+        delta_w1 = posterior_shift(particles_prev, weights_prev, self.onboard.pf.particles,
+                                   self.onboard.pf.weights) if self.onboard.use_pf else np.zeros(self.nworld)
+        u_s = u_safe - safety["u_blend"]
+        reward, terms = step_reward(cfg, delta_w1, r_prev, r, theta, u_s, success, timeout, collision)
+        reward = np.where(live, reward, 0.0)
+
+        outcome = np.full(self.nworld, "", dtype=object)
+        for name, mask in (("success", success), ("collision", collision), ("timeout", timeout),
+                           ("resampled", resampled)):
+            outcome[mask] = name
+        ended = terminated | truncated
+        info = {"executed_action": (u_safe / task.v_max).astype(np.float32), "learn_mask": learn_mask,
+                "outcome": outcome, "distance": dist, "clearance": clearance, "phase": phase.copy(),
+                "phase1_steps": self.onboard.phase1_steps.copy(), "steps": self.steps.copy(),
+                "theta_hat": self.onboard.theta_hat.copy(), "reward_terms": terms,
+                "rcbf_active": safety["active"], "rcbf_correction": safety["correction"],
+                "min_barrier": safety["min_barrier"], "w_act": safety["w_act"], "d_kl": self.onboard.d_kl.copy(),
+                "live": live}
+        self.obs = obs
+        if self.autoreset:
+            info["final_obs"] = obs.copy()
+            if period_over:
+                self._resample_plumes()
+            idx = np.flatnonzero(ended)
+            if idx.size:
+                self._start(idx, np.stack([self._spawn(self.plume_of[i]) for i in idx]))
+        else:
+            self.done |= ended
+            self.outcome[ended] = outcome[ended]
+        return self.obs.copy(), reward, terminated, truncated, info
+
+    @property
+    def all_done(self) -> bool:
+        return bool(self.done.all())
