@@ -63,14 +63,16 @@ def test_step_is_eq_dynamics_with_the_drawn_disturbance(mode):
     v = make_vehicle(cfg, 4)
     v.reset(np.tile([100.0, 60.0, 30.0], (4, 1)), seeds=[1, 2, 3, 4])
     rng = np.random.default_rng(0)
-    radii = []
+    radii, ds = [], []
     for _ in range(300):
         r0, u = v.position, rng.uniform(-8, 8, (4, 3))
         r1 = v.step(u, np.zeros((4, 3)))
         d = v.last_disturbance
         np.testing.assert_array_equal(r1, np.clip(r0 + cfg.dt * (u + d), cfg.lower, cfg.upper))
         radii.append(np.linalg.norm(d, axis=1))
+        ds.append(d)
     radii = np.concatenate(radii)
+    assert np.all(np.abs(np.concatenate(ds).mean(axis=0)) < 0.1 * cfg.d_max)   # no preferred direction
     assert radii.max() <= cfg.d_max * (1 + 1e-12)
     if mode == "sphere":
         np.testing.assert_allclose(radii, cfg.d_max, rtol=1e-12)

@@ -18,17 +18,33 @@ def project(positions: np.ndarray, cfg: VehicleConfig) -> np.ndarray:
     return np.clip(positions, cfg.lower, cfg.upper)
 
 
-def sample_disturbance(rngs, d_max: float, mode: str) -> np.ndarray:
-    """d_k of Eq. (dynamics), one row per world: uniform in the ball |d| <= d_max ("ball"),
-    uniform on the sphere |d| = d_max ("sphere", the worst-case magnitude) or zero ("none")."""
-    if mode == "none":
-        return np.zeros((len(rngs), 3))
-    d = np.empty((len(rngs), 3))
-    for w, rng in enumerate(rngs):
-        g = rng.standard_normal(3)
-        radius = d_max if mode == "sphere" else d_max * rng.random() ** (1.0 / 3.0)
-        d[w] = radius * g / np.linalg.norm(g)
-    return d
+class DisturbanceStream:
+    """d_k of Eq. (dynamics) for W worlds, each from its own seeded generator: uniform in the ball
+    |d| <= d_max ("ball"), uniform on the sphere |d| = d_max ("sphere", the worst-case magnitude)
+    or zero ("none"). Raw draws come in blocks per world, so world w's sequence depends on its
+    seed alone (not on W) and a step costs no Python loop over worlds."""
+
+    BLOCK = 256
+
+    def __init__(self, seeds, d_max: float, mode: str):
+        self.rngs = [np.random.default_rng(int(s)) for s in seeds]
+        self.d_max, self.mode = d_max, mode
+        self._k = self.BLOCK
+
+    def __call__(self) -> np.ndarray:
+        if self.mode == "none":
+            return np.zeros((len(self.rngs), 3))
+        if self._k == self.BLOCK:
+            self._raw = np.stack([r.random((self.BLOCK, 4)) for r in self.rngs])
+            self._k = 0
+        u = self._raw[:, self._k]
+        self._k += 1
+        z = 2.0 * u[:, 2] - 1.0                          # uniform direction on the unit sphere
+        phi = 2.0 * np.pi * u[:, 1]
+        rho = np.sqrt(1.0 - z * z)
+        direction = np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+        radius = self.d_max if self.mode == "sphere" else self.d_max * np.cbrt(u[:, 0])
+        return direction * (radius if np.isscalar(radius) else radius[:, None])
 
 
 class KinematicVehicle:
@@ -49,7 +65,7 @@ class KinematicVehicle:
         seeds = np.arange(self.nworld) if seeds is None else np.asarray(seeds)
         if seeds.shape != (self.nworld,):
             raise ValueError(f"seeds has shape {seeds.shape}, expected ({self.nworld},)")
-        self.rngs = [np.random.default_rng(int(s)) for s in seeds]
+        self._disturbance = DisturbanceStream(seeds, self.cfg.d_max, self.cfg.disturbance)
         self._pos = project(pos, self.cfg)
         self._vel = np.zeros((self.nworld, 3))
         self.last_disturbance = np.zeros((self.nworld, 3))
@@ -62,7 +78,7 @@ class KinematicVehicle:
         dt = self.cfg.dt if dt is None else float(dt)
         if not dt > 0:
             raise ValueError(f"dt = {dt!r} must be positive")
-        d = sample_disturbance(self.rngs, self.cfg.d_max, self.cfg.disturbance)
+        d = self._disturbance()
         new = project(self._pos + dt * (u + d), self.cfg)
         self._vel = (new - self._pos) / dt
         self._pos = new
