@@ -23,11 +23,12 @@ from .policies import ONBOARD_METHOD, make_policy
 
 def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: int = 0,
                  vehicle: str = "kinematic", batch: int = 16, policy_file=None, device: str = "cpu",
-                 progress: bool = True, mission_kwargs: dict | None = None) -> list:
-    """Fly `episodes` episodes; one record (dict) per episode, in episode order."""
+                 progress: bool = True, mission_kwargs: dict | None = None, policy=None) -> list:
+    """Fly `episodes` episodes; one record (dict) per episode, in episode order. `policy` (states
+    (W,15) -> actions (W,3)) overrides the method's own, e.g. an agent in training."""
     from tqdm import tqdm
 
-    policy = make_policy(method, stage, policy_file, seed=seed)
+    policy = policy or make_policy(method, stage, policy_file, seed=seed)
     records: list = []
     bar = tqdm(total=episodes, unit="episode", desc=f"{method} {stage}", disable=not progress)
     first = 0

@@ -35,7 +35,7 @@ class TrainSettings:
     """What a training run does; stored in the run folder as settings.json."""
 
     out: str
-    total_steps: int = 50_000          # transitions to collect (over all envs)
+    total_steps: int = 50_000          # transitions to store (over all envs; Phase 1 only for GSL)
     seed: int = 0
     device: str = "cpu"
     eval_every: int = 10_000           # transitions between evaluations
@@ -72,7 +72,9 @@ def hardware() -> dict:
 
 
 class EpisodeStats:
-    """Running returns, lengths and outcomes of finished episodes (for logs and progress.json)."""
+    """Running returns, lengths and outcomes of finished episodes (for logs and progress.json).
+    Episodes cut short by a plume re-sampling (outcome 'resampled') are kept but left out of the
+    success rate."""
 
     def __init__(self, num_envs: int):
         self.returns = np.zeros(num_envs)
@@ -96,8 +98,9 @@ class EpisodeStats:
             return {}
         out = {"return": float(np.mean([e["return"] for e in last])),
                "length": float(np.mean([e["length"] for e in last]))}
-        if any(e["outcome"] for e in last):
-            out["success_rate"] = float(np.mean([e["outcome"] == "success" for e in last]))
+        judged = [e for e in last if e["outcome"] and e["outcome"] != "resampled"]
+        if judged:
+            out["success_rate"] = float(np.mean([e["outcome"] == "success" for e in judged]))
         return out
 
 
@@ -194,14 +197,19 @@ class Trainer:
                 final = info["final_obs"]
                 for i in np.flatnonzero(done):
                     stored_next[i] = final[i]
-            self.buffer.add(obs, executed, rew, stored_next, term, trunc)
+            # Algorithm 1 stores Phase 1 transitions only; envs without phases store every row.
+            keep = np.asarray(info.get("learn_mask", np.ones(n, bool)), dtype=bool)
+            kept = int(keep.sum())
+            if kept:
+                self.buffer.add(obs[keep], executed[keep], rew[keep], stored_next[keep], term[keep], trunc[keep])
             self.stats.add(rew, done, info)
             obs = next_obs
-            self.progress["steps"] += n
-            bar.update(n)
+            self.progress["steps"] += kept
+            self.progress["env_steps"] = self.progress.get("env_steps", 0) + n
+            bar.update(kept)
 
             if len(self.buffer) >= self.cfg.learning_starts:
-                update_debt += n * self.cfg.updates_per_step
+                update_debt += kept * self.cfg.updates_per_step
                 while update_debt >= 1.0:
                     losses = agent.update(self.buffer.sample(self.cfg.batch_size))
                     self.progress["updates"] += 1

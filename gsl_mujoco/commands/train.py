@@ -1,0 +1,69 @@
+"""``gsl train``: the residual SAC agent on one curriculum stage, or all three (paper IV-D)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+NAME = "train"
+HELP = "train the residual SAC agent (one stage, or --curriculum for stages 1-3); resumable"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--stage", type=int, choices=(1, 2, 3), default=1)
+    parser.add_argument("--curriculum", action="store_true",
+                        help="train stages 1, 2, 3 in turn, each initialised from the previous")
+    parser.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    parser.add_argument("--init-from", type=Path, default=None, help="checkpoint to start from")
+    parser.add_argument("--total-steps", type=int, default=200_000, help="transitions per stage")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--device", default="cpu", help="cpu or cuda (networks and plume)")
+    parser.add_argument("--vehicle", choices=("kinematic", "quadrotor"), default="kinematic")
+    parser.add_argument("--plumes", type=int, default=4, help="plume worlds simulated at once")
+    parser.add_argument("--drones-per-plume", type=int, default=4, help="drones sharing each plume world")
+    parser.add_argument("--eval-every", type=int, default=50_000)
+    parser.add_argument("--eval-episodes", type=int, default=8)
+    parser.add_argument("--checkpoint-every", type=int, default=10_000)
+    parser.add_argument("--learning-starts", type=int, default=None, help="override SACConfig.learning_starts")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
+    from gsl_mujoco.agents.evaluate import run_episodes, summarize
+    from gsl_mujoco.agents.train import Trainer, TrainSettings
+    from gsl_mujoco.envs.vector import GSLVectorEnv
+
+    name = f"stage{stage}"
+    sac = {} if args.learning_starts is None else {"learning_starts": args.learning_starts}
+    settings = TrainSettings(out=str(out), total_steps=args.total_steps, seed=args.seed, device=args.device,
+                             eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                             checkpoint_every=args.checkpoint_every, label=name,
+                             init_from=str(init_from) if init_from else None, sac=sac)
+
+    def make_env(seed):
+        return GSLVectorEnv(name, num_plumes=args.plumes, drones_per_plume=args.drones_per_plume,
+                            vehicle=args.vehicle, device=args.device, seed=seed)
+
+    def evaluate(agent, episodes):
+        policy = lambda obs: agent.act(obs, deterministic=True)
+        s = summarize(run_episodes("sac", name, episodes, seed=10_000 + args.seed, vehicle=args.vehicle,
+                                   batch=episodes, device=args.device, progress=False, policy=policy))
+        return {k: v for k, v in s.items() if isinstance(v, (int, float))}
+
+    trainer = Trainer(settings, make_env, evaluate, resume=args.resume and (out / "checkpoint.pt").is_file())
+    return trainer.run(progress_bar=not args.no_progress)
+
+
+def run(args) -> int:
+    stages = (1, 2, 3) if args.curriculum else (args.stage,)
+    init = args.init_from
+    results = {}
+    for stage in stages:
+        out = args.out / f"stage{stage}" if args.curriculum else args.out
+        results[f"stage{stage}"] = train_stage(stage, args, out, init)
+        init = out / "checkpoint.pt"
+        print(f"stage{stage}: {json.dumps(results[f'stage{stage}']['recent'])} -> {out}/policy.pt",
+              file=sys.stderr)
+    return 0
