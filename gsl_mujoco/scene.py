@@ -26,7 +26,7 @@ __all__ = ["SCENE_XML", "build_spec", "build_model", "obstacle_geom_ids", "place
 SCENE_XML = "scene.xml"
 HIDDEN_Z = -100.0        # where unused obstacle slots and the unset estimate sit [m] (below the floor)
 _TOP_CAMERA_FOVY = 45.0  # vertical field of view of the "top" camera [deg] (models/scene.xml)
-_CHASE_OFFSET = (-14.0, -6.0, 6.0)  # chase camera offset from the drone's centre of mass [m] (ours)
+_CHASE_OFFSET = (-5.0, -2.0, 2.2)  # chase camera offset from the drone's centre of mass [m] (ours)
 
 
 def _look_quat(offset) -> np.ndarray:
@@ -49,6 +49,9 @@ def build_spec(plume_cfg: PlumeConfig | None = None) -> mujoco.MjSpec:
     floor = spec.geom("floor")
     floor.pos = [lx / 2, ly / 2, 0.0]
     floor.size = [lx / 2, ly / 2, 1.0]
+    land = spec.geom("land")
+    land.pos = [lx / 2, ly / 2, -0.5]
+    land.size = [3 * lx, 3 * ly, 1.0]
     spec.material("ground").texrepeat = [lx / 8.0, ly / 8.0]      # 8 m squares
     spec.stat.center = [lx / 2, ly / 2, 20.0]
     spec.stat.extent = float(max(lx, ly, lz)) * 0.6

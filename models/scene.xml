@@ -42,12 +42,15 @@
   <worldbody>
     <light name="sun" directional="true" pos="128 64 200" dir="-0.3 -0.2 -1" castshadow="false"
            diffuse="0.7 0.7 0.7"/>
+    <!-- Land around the domain (visual only, 0.5 m below the domain's floor). -->
+    <geom name="land" type="plane" pos="128 64 -0.5" size="768 384 1" rgba="0.45 0.5 0.4 1"
+          contype="0" conaffinity="0"/>
     <geom name="floor" type="plane" pos="128 64 0" size="128 64 1" material="ground"
           contype="0" conaffinity="0"/>
     <!-- Straight down over the domain centre; at 240 m a 45 deg (vertical) view spans the 256 m length
          in a 4:3 frame. -->
     <camera name="top" mode="fixed" pos="128 64 240" xyaxes="1 0 0 0 1 0" fovy="45"/>
-    <camera name="overview" mode="targetbody" target="drone" pos="-60 -90 90" fovy="45"/>
+    <camera name="overview" mode="targetbody" target="drone" pos="128 -70 70" fovy="45"/>
 
     <!-- True source theta (moved every episode and, in Stage 3, every step). -->
     <geom name="source" type="sphere" size="1.5" pos="128 64 0" material="source"

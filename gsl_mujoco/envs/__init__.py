@@ -1,0 +1,25 @@
+"""Gymnasium environments of gsl-mujoco: ``gsl_mujoco/GSL-Stage{1,2,3}-v0``.
+
+pyproject declares the entry point ``gymnasium.envs: gsl_mujoco = gsl_mujoco.envs:register_envs``,
+so ``gymnasium.make("gsl_mujoco/GSL-Stage1-v0")`` works after ``import gymnasium``.
+"""
+from __future__ import annotations
+
+__all__ = ["register_envs", "ENV_IDS"]
+
+# id -> stage; the episode limit is T_s + T_max = 3000 control steps (paper V-A).
+ENV_IDS = {"gsl_mujoco/GSL-Stage1-v0": "stage1", "gsl_mujoco/GSL-Stage2-v0": "stage2",
+           "gsl_mujoco/GSL-Stage3-v0": "stage3"}
+
+
+def register_envs() -> None:
+    """Register the three ids with gymnasium; calling it again changes nothing."""
+    import gymnasium
+
+    from ..config import STAGES
+
+    for env_id, stage in ENV_IDS.items():
+        if env_id in gymnasium.registry:
+            continue
+        gymnasium.register(id=env_id, entry_point="gsl_mujoco.envs.gsl_env:GSLEnv",
+                           max_episode_steps=STAGES[stage].episode_steps, kwargs={"stage": stage})
