@@ -41,20 +41,28 @@ def scene(rng, w: int, k: int):
     return obs, np.full(w, k), r
 
 
-def fly(make_filter, w: int, k: int, steps: int, seed: int) -> dict:
-    """Closed loop at v_max towards random targets; times every filter call."""
+def fly(make_filter, w: int, k: int, steps: int, seed: int, workload: str) -> dict:
+    """Closed loop at v_max, timing every filter call. workload 'free': towards random targets
+    (the solver runs near obstacles only); 'contact': each drone starts 3 m outside the margin of
+    sphere 0 and pushes into it (the solver runs nearly every step)."""
     from ..config import RCBFConfig
 
     cfg = RCBFConfig()
     rng = np.random.default_rng(seed)
     obs, counts, r = scene(rng, w, k)
     target = rng.uniform([0, 0, 4], [256, 128, 60], (w, 3))
+    if workload == "contact":
+        n = rng.normal(size=(w, 3))
+        n[:, 2] = np.abs(n[:, 2])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        r = obs[:, 0, :3] + (obs[:, 0, 3] + cfg.delta_s + 3.0)[:, None] * n
+        target = obs[:, 0, :3] + rng.uniform(-3, 3, (w, 3))
     f = make_filter(w)
     elapsed, solved, iters = 0.0, 0, 0
     for _ in range(steps):
         d = target - r
         dist = np.linalg.norm(d, axis=1, keepdims=True)
-        reached = dist[:, 0] < 5.0
+        reached = (dist[:, 0] < 5.0) & (workload == "free")
         target[reached] = rng.uniform([0, 0, 4], [256, 128, 60], (int(reached.sum()), 3))
         u = cfg.v_max * d / np.maximum(dist, 1e-9)
         t0 = time.perf_counter()
@@ -117,7 +125,8 @@ def run(args) -> dict:
     jobs = [(w, name) for w in worlds for name in variants]
     for w, name in tqdm(jobs, desc="rcbf bench"):
         cfg = variants[name]
-        res = fly(lambda n, cfg=cfg: RCBF(cfg, n), w, args.obstacles, args.steps, args.seed)
-        out["results"].setdefault(f"W={w}", {})[name] = res
+        for workload in ("free", "contact"):
+            res = fly(lambda n, cfg=cfg: RCBF(cfg, n), w, args.obstacles, args.steps, args.seed, workload)
+            out["results"].setdefault(workload, {}).setdefault(f"W={w}", {})[name] = res
     out["closed_form_single"] = closed_form_vs_qp(2000, args.seed)
     return out

@@ -10,7 +10,7 @@ from ._validate import ConfigError, check_choice, check_int, check_positive, che
 
 __all__: list = ["RCBFConfig", "RCBF_BACKENDS"]
 
-RCBF_BACKENDS = ("auto", "serial", "parallel")
+RCBF_BACKENDS = ("serial", "parallel")
 
 
 @dataclass(frozen=True)
@@ -52,8 +52,10 @@ class RCBFConfig:
     speed_box: bool = True
 
     # --- solver ---
-    backend: str = "auto"            # 'serial' loop, 'parallel' (proxsuite solve_in_parallel) or 'auto' (ours)
-    parallel_min: int = 8            # 'auto' solves in parallel from this many QPs per step (ours, measured)
+    # 'serial': one PrimalDualLDLT QP per world solved in a loop; 'parallel': proxsuite's
+    # solve_in_parallel over a BatchQP (ProxSuite picks PrimalLDLT there, ~2x the iterations).
+    # Serial is faster on the 2-core CPU at W = 1..256 (ours, measured: gsl bench rcbf).
+    backend: str = "serial"
     num_threads: int = 0             # OpenMP threads for 'parallel'; 0: all (ours)
     warm_start: bool = True          # start each world's QP from its previous result (paper: warm-started)
     # ProxSuite's inequality penalty mu_in that a warm-started solve restarts from (ours, measured:
@@ -84,7 +86,6 @@ class RCBFConfig:
         check_int("max_obstacles", self.max_obstacles, 0, 64)
         check_positive("v_max", self.v_max)
         check_choice("backend", self.backend, RCBF_BACKENDS)
-        check_int("parallel_min", self.parallel_min, 1)
         check_int("num_threads", self.num_threads, 0, 1024)
         check_range("warm_mu_in", self.warm_mu_in, 0.0, 1.0, lo_open=True)
         check_positive("eps_abs", self.eps_abs)

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..config import ConfigError, RCBFConfig
 
-__all__ = ["barriers", "margins", "num_barriers", "check_inputs", "array_of"]
+__all__ = ["barriers", "barrier_values", "margins", "num_barriers", "check_inputs", "array_of"]
 
 _TINY = 1e-12   # |r - c| below this has no direction; the gradient falls back to +z (ours)
 
@@ -71,7 +71,11 @@ def barriers(r, obstacles, counts, cfg: RCBFConfig):
     ceiling h = z_max - z, grad = -z; walls likewise. Slots at or beyond counts are invalid
     (h = +inf, grad = 0). The margins of h_eff = h - delta are not applied here (see ``margins``).
     """
-    r, obstacles, counts = check_inputs(r, obstacles, counts)
+    return barrier_values(*check_inputs(r, obstacles, counts), cfg)
+
+
+def barrier_values(r: np.ndarray, obstacles: np.ndarray, counts: np.ndarray, cfg: RCBFConfig):
+    """``barriers`` on inputs already validated by ``check_inputs`` (the filter's hot path)."""
     w, k = obstacles.shape[:2]
     m = num_barriers(k, cfg)
     h = np.full((w, m), np.inf)

@@ -18,7 +18,7 @@ import numpy as np
 import proxsuite
 
 from ..config import RCBFConfig
-from .barriers import array_of, barriers, check_inputs, margins, num_barriers
+from .barriers import array_of, barrier_values, check_inputs, margins, num_barriers
 
 __all__ = ["RCBF", "closed_form_single", "qp_rows"]
 
@@ -67,7 +67,7 @@ class RCBF:
     Keeps one ProxSuite dense QP per world and warm-starts each from its own previous result
     (restarting the penalty at ``cfg.warm_mu_in``). ``cfg.backend``: 'serial' solves the worlds
     one by one (PrimalDualLDLT QPs), 'parallel' with ``proxsuite.proxqp.dense.solve_in_parallel``
-    over a ``BatchQP``, 'auto' picks 'parallel' from ``cfg.parallel_min`` worlds.
+    over a ``BatchQP`` (OpenMP threads; worth it only on many cores).
     """
 
     def __init__(self, cfg: RCBFConfig = RCBFConfig(), nworld: int = 1):
@@ -76,7 +76,7 @@ class RCBF:
         self.cfg = cfg
         self.nworld = int(nworld)
         self.num_barriers = num_barriers(cfg.max_obstacles, cfg)
-        self.parallel = cfg.backend == "parallel" or (cfg.backend == "auto" and nworld >= cfg.parallel_min)
+        self.parallel = cfg.backend == "parallel"
         self._n_in = self.num_barriers + 4
         self._H = np.diag([1.0, 1.0, 1.0, 0.0])
         self._g = np.array([0.0, 0.0, 0.0, cfg.slack_weight])
@@ -126,9 +126,11 @@ class RCBF:
         cfg, w = self.cfg, self.nworld
         r, obstacles, counts = check_inputs(r, obstacles, counts, w, cfg.max_obstacles)
         u_blend = array_of("u_blend", u_blend, (w, 3))
-        padded = np.zeros((w, cfg.max_obstacles, 4))
-        padded[:, :obstacles.shape[1]] = np.nan_to_num(obstacles)
-        h, grad, valid = barriers(r, padded, counts, cfg)
+        if obstacles.shape[1] < cfg.max_obstacles:   # unused slots are masked by counts
+            padded = np.zeros((w, cfg.max_obstacles, 4))
+            padded[:, :obstacles.shape[1]] = obstacles
+            obstacles = padded
+        h, grad, valid = barrier_values(r, obstacles, counts, cfg)
         C, lo, hi = qp_rows(u_blend, h, grad, valid, cfg.max_obstacles, cfg, cfg.speed_box)
 
         # Fast path: x = 0 is feasible, hence optimal (exact).
