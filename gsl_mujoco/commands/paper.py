@@ -1,0 +1,45 @@
+"""``gsl paper``: regenerate Table I, Table II, Fig. 3 and Fig. 4 of the paper."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "paper"
+HELP = "evaluate the paper's five configurations; write Tables I-II (Markdown, JSON) and Figs. 3-4"
+
+
+def stage_list(text: str) -> tuple:
+    try:
+        stages = tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--stages = {text!r}: give a comma list of 1, 2, 3") from None
+    if not stages or any(s not in (1, 2, 3) for s in stages):
+        raise argparse.ArgumentTypeError(f"--stages = {text!r}: give a comma list of 1, 2, 3")
+    return stages
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per configuration (paper: 100)")
+    parser.add_argument("--stages", type=stage_list, default=(1, 2, 3), help="SAC stages, e.g. 1,2,3")
+    parser.add_argument("--baseline-stage", type=int, choices=(1, 2, 3), default=2,
+                        help="stage the two baselines fly (the paper does not say)")
+    parser.add_argument("--out", type=Path, default=Path("results"))
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--vehicle", choices=("kinematic", "quadrotor"), default="kinematic")
+    parser.add_argument("--batch", type=int, default=16, help="episodes flown at once")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--policy-dir", type=Path, default=None,
+                        help="folder with stage1.pt.. (default: the shipped policies)")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run(args) -> int:
+    from gsl_mujoco.agents.paper import regenerate
+
+    if args.episodes < 1:
+        raise SystemExit(f"--episodes = {args.episodes} must be >= 1")
+    result = regenerate(args.out, args.episodes, args.stages, args.baseline_stage, args.seed, args.vehicle,
+                        args.batch, args.device, args.policy_dir, progress=not args.no_progress)
+    print(result["markdown"])
+    print(f"wrote {result['tables']}, {result['json']}, " + ", ".join(result["figures"]))
+    return 0
