@@ -71,7 +71,9 @@ class WindField:
         self.pressure = wp.zeros(self.shape, dtype=float, device=dev)
         self._rhs = wp.zeros(self.shape, dtype=float, device=dev)
         self.solid = wp.zeros(self.shape, dtype=wp.int32, device=dev)
-        self._flags = wp.zeros(self.shape, dtype=wp.int32, device=dev)
+        self._mask = wp.zeros(self.shape, dtype=wp.int32, device=dev)   # face kinds, wind_kernels doc
+        self._wxy = wp.zeros(self.shape, dtype=wp.vec4, device=dev)     # SOR weights
+        self._wz = wp.zeros(self.shape, dtype=wp.vec4, device=dev)
         self.obstacles = wp.zeros((W, cfg.max_obstacles), dtype=wp.vec4, device=dev)
         self.obstacle_counts = wp.zeros(W, dtype=wp.int32, device=dev)
         self._seeds = wp.zeros(W, dtype=wp.int32, device=dev)
@@ -80,7 +82,13 @@ class WindField:
         self._mean = wp.zeros(W, dtype=wp.vec3, device=dev)
         self._res_sum = wp.zeros(W, dtype=float, device=dev)
         self._res_cells = wp.zeros(W, dtype=float, device=dev)
-        self._sweep_dim = (W, nx, ny, (nz + 1) // 2)
+        # cells per thread along z: a whole column on the CPU (amortises per-thread cost), one on a GPU
+        cpu = self.device == "cpu"
+        self._per = nz if cpu else 1
+        self._dim = (W, nx, ny, nz // self._per)
+        half = (nz + 1) // 2                          # cells of one colour per column
+        self._per_sor = half if cpu else 1
+        self._sor_dim = (W, nx, ny, half // self._per_sor)
         self._is_reset = False
 
     # ------------------------------------------------------------------------------------------
@@ -130,7 +138,9 @@ class WindField:
         self._mean.assign(mu)
         wp.launch(K.mark_solid, dim=self.shape, inputs=[self.obstacles, self.obstacle_counts, self.h],
                   outputs=[self.solid], device=self.device)
-        wp.launch(K.mark_faces, dim=self.shape, inputs=[self.solid], outputs=[self._flags], device=self.device)
+        wp.launch(K.mark_faces, dim=self.shape, inputs=[self.solid], outputs=[self._mask], device=self.device)
+        wp.launch(K.sor_weights, dim=self.shape, inputs=[self._mask, self._inv_h2],
+                  outputs=[self._wxy, self._wz], device=self.device)
         self.velocity.zero_()
         self.pressure.zero_()
         self._force(self.velocity, relax=1.0, drag=0.0)   # u = forced power-law profile, 0 in obstacles
@@ -146,7 +156,7 @@ class WindField:
         check_range("dt", dt, 0.0, None, lo_open=True)
         cfg = self.cfg
         t0 = self._tick()
-        wp.launch(K.advect, dim=self.shape, inputs=[self.velocity, self.solid, self.h, dt],
+        wp.launch(K.advect, dim=self._dim, inputs=[self.velocity, self.solid, self.h, dt, self._per],
                   outputs=[self._scratch], device=self.device)
         advected = self._diffuse(dt) if cfg.viscosity > 0.0 else self._scratch
         t1 = self._tick()
@@ -178,11 +188,10 @@ class WindField:
         out = wp.zeros(self.shape, dtype=float, device=self.device)
         if rhie_chow:
             wp.launch(K.divergence_rhie_chow, dim=self.shape,
-                      inputs=[self.velocity, self.pressure, self._flags, self.solid, self._inv_h],
+                      inputs=[self.velocity, self.pressure, self._mask, self._inv_h],
                       outputs=[out], device=self.device)
         else:
-            wp.launch(K.divergence_plain, dim=self.shape,
-                      inputs=[self.velocity, self._flags, self.solid, self._inv_h],
+            wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
                       outputs=[out], device=self.device)
         return out.numpy().astype(np.float64)
 
@@ -191,7 +200,7 @@ class WindField:
         self._res_sum.zero_()
         self._res_cells.zero_()
         wp.launch(K.poisson_residual, dim=self.shape,
-                  inputs=[self.pressure, self._rhs, self._flags, self.solid, self._inv_h],
+                  inputs=[self.pressure, self._rhs, self._mask, self.solid, self._inv_h2],
                   outputs=[self._res_sum, self._res_cells], device=self.device)
         return np.sqrt(self._res_sum.numpy() / np.maximum(self._res_cells.numpy(), 1.0)).astype(np.float64)
 
@@ -199,9 +208,10 @@ class WindField:
     def _force(self, src: wp.array, relax: float, drag: float) -> None:
         """self.velocity <- forced, dragged, obstacle-zeroed src (src may be self.velocity)."""
         cfg = self.cfg
-        wp.launch(K.force, dim=self.shape,
+        wp.launch(K.force, dim=self._dim,
                   inputs=[src, self._mean, self.solid, self.h, cfg.reference_height, cfg.shear_exponent,
-                          relax, drag, cfg.ground_drag_cells], outputs=[self.velocity], device=self.device)
+                          relax, drag, cfg.ground_drag_cells, self._per], outputs=[self.velocity],
+                  device=self.device)
 
     def _diffuse(self, dt: float) -> wp.array:
         """Implicit viscosity of the advected field self._scratch by Jacobi sweeps; returns the
@@ -210,23 +220,23 @@ class WindField:
         u0 = cur = self._scratch
         for n in range(VISCOSITY_JACOBI_SWEEPS):
             nxt = (self._scratch2, self.velocity)[n % 2]
-            wp.launch(K.diffuse_jacobi, dim=self.shape, inputs=[u0, cur, self.solid, alpha],
+            wp.launch(K.diffuse_jacobi, dim=self._dim, inputs=[u0, cur, self.solid, alpha, self._per],
                       outputs=[nxt], device=self.device)
             cur = nxt
         return cur
 
     def _project(self) -> None:
+        """Helmholtz-Hodge projection: b = D u, red-black SOR on L p = b from the last p, u -= A G p."""
         cfg = self.cfg
-        wp.launch(K.divergence_plain, dim=self.shape,
-                  inputs=[self.velocity, self._flags, self.solid, self._inv_h],
+        wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
                   outputs=[self._rhs], device=self.device)
         for _ in range(cfg.sor_iterations):
             for colour in (0, 1):
-                wp.launch(K.sor_sweep, dim=self._sweep_dim,
-                          inputs=[self.pressure, self._rhs, self._flags, self.solid, self._inv_h2,
-                                  cfg.sor_omega, colour], device=self.device)
-        wp.launch(K.subtract_gradient, dim=self.shape,
-                  inputs=[self.velocity, self.pressure, self._flags, self.solid, self._inv_h],
+                wp.launch(K.sor_sweep, dim=self._sor_dim,
+                          inputs=[self.pressure, self._rhs, self._wxy, self._wz, cfg.sor_omega,
+                                  colour, self._per_sor], device=self.device)
+        wp.launch(K.subtract_gradient, dim=self._dim,
+                  inputs=[self.velocity, self.pressure, self._mask, self._inv_h, self._per],
                   device=self.device)
 
     def _tick(self) -> float:

@@ -1,6 +1,6 @@
 """Warp kernels of the stable-fluids wind solver (paper Sec. II-A); the class lives in wind.py.
 
-Discretisation (collocated, cell-centred grid of grid.py). Every cell face is one of three kinds:
+Discretisation (collocated, cell-centred grid of grid.py). Every face of a fluid cell is one of:
 
 * FLUID  - between two fluid cells: face velocity = mean of the two cell velocities, pressure
   gradient (p_b - p_a) / h.
@@ -9,11 +9,19 @@ Discretisation (collocated, cell-centred grid of grid.py). Every cell face is on
 * OPEN   - the 4 lateral faces and the sky: free outflow, face velocity = the boundary cell's value
   (zero gradient) and Dirichlet p = 0 on the face itself (ghost pressure -p).
 
-Divergence D, face gradient G and the compact 7-point Laplacian L = D G are built from these faces
-(finite volumes). The cell-centred velocity is corrected with the mean of its two face gradients
-(Rhie-Chow / approximate projection), and "divergence" means the divergence of the Rhie-Chow face
-fluxes F = mean(u) + mean(A G p) - G p, which after a solve equals the Poisson residual b - L p.
-Each cell stores a 12-bit mask of its six face kinds (2 bits per face), built once per reset.
+Divergence D (net face outflow per volume), face gradient G and the compact 7-point Laplacian
+L = D G are built from these faces (finite volumes). Cell velocities are corrected with A G p, the
+mean of the two face gradients per axis (Rhie-Chow / approximate projection). "Divergence" in the
+diagnostics is that of the Rhie-Chow face fluxes F = mean(u + A G p) - G p; right after a solve
+it equals the Poisson residual b - L p.
+
+Each cell stores a face mask, built once per reset: bit d set if face d is FLUID, bit 8 + d if it
+is OPEN (d = 0:-x 1:+x 2:-y 3:+y 4:-z 5:+z); 0 in obstacle cells. A fluid cell whose faces are all
+closed also has mask 0: it has no flux, no divergence and is never updated.
+
+The step kernels take `per_thread`: each thread handles that many consecutive cells along z
+(launch dim (nworld, nx, ny, nz / per_thread)): a whole column on the CPU, where Warp runs threads
+serially and per-thread cost dominates simple kernels, one cell on a GPU.
 """
 from __future__ import annotations
 
@@ -21,86 +29,101 @@ import warp as wp
 
 from .grid import inside_obstacle, sample_vec3
 
-FACE_FLUID = wp.constant(0)
-FACE_CLOSED = wp.constant(1)
-FACE_OPEN = wp.constant(2)
+wp.set_module_options({"enable_backward": False, "optimization_level": 3})
+
+OPEN_SHIFT = wp.constant(8)
 
 
 # ----------------------------------------------------------------------------------------------
 # helpers
 # ----------------------------------------------------------------------------------------------
 @wp.func
-def face_kind(flags: int, d: int) -> int:
-    """Kind of face d (0:-x 1:+x 2:-y 3:+y 4:-z 5:+z) from a cell's mask."""
-    return (flags >> (2 * d)) & 3
-
-
-@wp.func
 def cell_centre(i: int, j: int, k: int, h: wp.vec3) -> wp.vec3:
     return wp.vec3((float(i) + 0.5) * h[0], (float(j) + 0.5) * h[1], (float(k) + 0.5) * h[2])
 
 
 @wp.func
-def face_grad(p: wp.array4d(dtype=float), flags: int, w: int, i: int, j: int, k: int,
-              d: int, inv_h: float) -> float:
-    """Pressure gradient on face d of cell (i,j,k), oriented along +axis (G in the module doc)."""
-    kind = face_kind(flags, d)
-    if kind == FACE_CLOSED:
-        return 0.0
-    pc = p[w, i, j, k]
-    pn = -pc                                 # OPEN: ghost of p = 0 on the face
-    if kind == FACE_FLUID:
-        a = d // 2
-        s = 2 * (d % 2) - 1
-        if a == 0:
-            pn = p[w, i + s, j, k]
-        elif a == 1:
-            pn = p[w, i, j + s, k]
-        else:
-            pn = p[w, i, j, k + s]
-    if d % 2 == 1:
-        return (pn - pc) * inv_h
-    return (pc - pn) * inv_h
+def bit(m: int, d: int) -> float:
+    return float((m >> d) & 1)
 
 
 @wp.func
-def face_vel(u: wp.array4d(dtype=wp.vec3), flags: int, w: int, i: int, j: int, k: int,
-             d: int) -> float:
-    """Normal velocity on face d of cell (i,j,k) from the cell velocities (mean, 0 or outflow)."""
-    kind = face_kind(flags, d)
-    a = d // 2
-    if kind == FACE_CLOSED:
-        return 0.0
-    uc = u[w, i, j, k][a]
-    if kind == FACE_OPEN:
-        return uc
-    s = 2 * (d % 2) - 1
-    if a == 0:
-        return 0.5 * (uc + u[w, i + s, j, k][a])
-    if a == 1:
-        return 0.5 * (uc + u[w, i, j + s, k][a])
-    return 0.5 * (uc + u[w, i, j, k + s][a])
+def fluid_minus(m: int) -> wp.vec3:
+    """1 per axis where the face on the - side is FLUID."""
+    return wp.vec3(bit(m, 0), bit(m, 2), bit(m, 4))
 
 
 @wp.func
-def cell_grad(p: wp.array4d(dtype=float), flags: int, w: int, i: int, j: int, k: int,
-              inv_h: wp.vec3) -> wp.vec3:
-    """Cell pressure gradient: mean of the two face gradients per axis (A G p)."""
-    gx = 0.5 * (face_grad(p, flags, w, i, j, k, 0, inv_h[0]) + face_grad(p, flags, w, i, j, k, 1, inv_h[0]))
-    gy = 0.5 * (face_grad(p, flags, w, i, j, k, 2, inv_h[1]) + face_grad(p, flags, w, i, j, k, 3, inv_h[1]))
-    gz = 0.5 * (face_grad(p, flags, w, i, j, k, 4, inv_h[2]) + face_grad(p, flags, w, i, j, k, 5, inv_h[2]))
-    return wp.vec3(gx, gy, gz)
+def fluid_plus(m: int) -> wp.vec3:
+    return wp.vec3(bit(m, 1), bit(m, 3), bit(m, 5))
 
 
 @wp.func
-def laplacian(p: wp.array4d(dtype=float), flags: int, w: int, i: int, j: int, k: int,
-              inv_h: wp.vec3) -> float:
-    """Compact L p = D G p of one fluid cell."""
-    lap = float(0.0)
-    for a in range(3):
-        lap += (face_grad(p, flags, w, i, j, k, 2 * a + 1, inv_h[a])
-                - face_grad(p, flags, w, i, j, k, 2 * a, inv_h[a])) * inv_h[a]
-    return lap
+def open_minus(m: int) -> wp.vec3:
+    return wp.vec3(bit(m, OPEN_SHIFT), bit(m, OPEN_SHIFT + 2), bit(m, OPEN_SHIFT + 4))
+
+
+@wp.func
+def open_plus(m: int) -> wp.vec3:
+    return wp.vec3(bit(m, OPEN_SHIFT + 1), bit(m, OPEN_SHIFT + 3), bit(m, OPEN_SHIFT + 5))
+
+
+@wp.func
+def p_minus(p: wp.array4d(dtype=float), w: int, i: int, j: int, k: int) -> wp.vec3:
+    """Pressure of the - neighbour per axis (index clamped; masked out where not FLUID)."""
+    return wp.vec3(p[w, wp.max(i - 1, 0), j, k], p[w, i, wp.max(j - 1, 0), k], p[w, i, j, wp.max(k - 1, 0)])
+
+
+@wp.func
+def p_plus(p: wp.array4d(dtype=float), w: int, i: int, j: int, k: int) -> wp.vec3:
+    return wp.vec3(p[w, wp.min(i + 1, p.shape[1] - 1), j, k], p[w, i, wp.min(j + 1, p.shape[2] - 1), k],
+                   p[w, i, j, wp.min(k + 1, p.shape[3] - 1)])
+
+
+@wp.func
+def u_minus(u: wp.array4d(dtype=wp.vec3), w: int, i: int, j: int, k: int) -> wp.vec3:
+    """Normal velocity component of the - neighbour per axis (u of -x, v of -y, w of -z)."""
+    return wp.vec3(u[w, wp.max(i - 1, 0), j, k][0], u[w, i, wp.max(j - 1, 0), k][1],
+                   u[w, i, j, wp.max(k - 1, 0)][2])
+
+
+@wp.func
+def u_plus(u: wp.array4d(dtype=wp.vec3), w: int, i: int, j: int, k: int) -> wp.vec3:
+    return wp.vec3(u[w, wp.min(i + 1, u.shape[1] - 1), j, k][0], u[w, i, wp.min(j + 1, u.shape[2] - 1), k][1],
+                   u[w, i, j, wp.min(k + 1, u.shape[3] - 1)][2])
+
+
+@wp.func
+def divergence_at(u: wp.array4d(dtype=wp.vec3), m: int, w: int, i: int, j: int, k: int,
+                  inv_h: wp.vec3) -> float:
+    """D u of one cell: sum over axes of (face velocity + - face velocity -) / h."""
+    uc = u[w, i, j, k]
+    fp = wp.cw_mul(fluid_plus(m), 0.5 * (uc + u_plus(u, w, i, j, k))) + wp.cw_mul(open_plus(m), uc)
+    fm = wp.cw_mul(fluid_minus(m), 0.5 * (uc + u_minus(u, w, i, j, k))) + wp.cw_mul(open_minus(m), uc)
+    return wp.dot(fp - fm, inv_h)
+
+
+@wp.func
+def cell_grad(p: wp.array4d(dtype=float), m: int, w: int, i: int, j: int, k: int, inv_h: wp.vec3) -> wp.vec3:
+    """A G p: per axis the mean of the two face gradients (CLOSED faces contribute 0)."""
+    fm = fluid_minus(m)
+    fp = fluid_plus(m)
+    self_w = fm - fp + 2.0 * (open_minus(m) - open_plus(m))
+    g = wp.cw_mul(fp, p_plus(p, w, i, j, k)) - wp.cw_mul(fm, p_minus(p, w, i, j, k)) + self_w * p[w, i, j, k]
+    return 0.5 * wp.cw_mul(inv_h, g)
+
+
+@wp.func
+def diagonal(m: int, inv_h2: wp.vec3) -> float:
+    """Minus the centre weight of L: sum of the FLUID weights 1/h^2 and OPEN weights 2/h^2."""
+    return wp.dot(inv_h2, fluid_minus(m) + fluid_plus(m) + 2.0 * (open_minus(m) + open_plus(m)))
+
+
+@wp.func
+def laplacian(p: wp.array4d(dtype=float), m: int, w: int, i: int, j: int, k: int, inv_h2: wp.vec3) -> float:
+    """Compact L p = D G p of one cell."""
+    nb = wp.cw_mul(fluid_plus(m), p_plus(p, w, i, j, k)) + wp.cw_mul(fluid_minus(m), p_minus(p, w, i, j, k))
+    return wp.dot(inv_h2, nb) - diagonal(m, inv_h2) * p[w, i, j, k]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -115,26 +138,23 @@ def mark_solid(obstacles: wp.array2d(dtype=wp.vec4), counts: wp.array(dtype=wp.i
 
 
 @wp.kernel
-def mark_faces(solid: wp.array4d(dtype=wp.int32), flags: wp.array4d(dtype=wp.int32)):
-    """Face-kind mask of every fluid cell (see the module doc); 0 in obstacle cells (unused)."""
+def mark_faces(solid: wp.array4d(dtype=wp.int32), mask: wp.array4d(dtype=wp.int32)):
+    """Face mask of every cell (module doc): the ground is CLOSED, the other domain faces OPEN."""
     w, i, j, k = wp.tid()
-    if solid[w, i, j, k] != 0:
-        flags[w, i, j, k] = 0
-        return
-    n = wp.vec3i(solid.shape[1], solid.shape[2], solid.shape[3])
-    c = wp.vec3i(i, j, k)
     m = int(0)
-    for d in range(6):
-        a = d // 2
-        q = c
-        q[a] = c[a] + 2 * (d % 2) - 1
-        kind = FACE_FLUID
-        if q[a] < 0 or q[a] >= n[a]:
-            kind = wp.where(a == 2 and q[a] < 0, FACE_CLOSED, FACE_OPEN)   # ground is a wall
-        elif solid[w, q[0], q[1], q[2]] != 0:
-            kind = FACE_CLOSED
-        m = m | (kind << (2 * d))
-    flags[w, i, j, k] = m
+    if solid[w, i, j, k] == 0:
+        n = wp.vec3i(solid.shape[1], solid.shape[2], solid.shape[3])
+        c = wp.vec3i(i, j, k)
+        for d in range(6):
+            a = d // 2
+            q = c
+            q[a] = c[a] + 2 * (d % 2) - 1
+            if q[a] < 0 or q[a] >= n[a]:
+                if a != 2 or q[a] >= 0:
+                    m = m | (1 << (OPEN_SHIFT + d))
+            elif solid[w, q[0], q[1], q[2]] == 0:
+                m = m | (1 << d)
+    mask[w, i, j, k] = m
 
 
 # ----------------------------------------------------------------------------------------------
@@ -145,188 +165,193 @@ def ou_mean_wind(seeds: wp.array(dtype=wp.int32), counter: wp.array(dtype=wp.int
                  target: wp.array(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3),
                  decay: wp.vec3, noise: wp.vec3):
     """Exact OU update of each world's mean wind m around target mu, per component:
-    m <- mu + (m - mu) e^{-kappa dt} + sigma sqrt((1 - e^{-2 kappa dt}) / (2 kappa)) xi
-    (decay and noise hold those two factors). The device counter makes the stream reproducible."""
+    m <- mu + (m - mu) e^{-kappa dt} + sigma sqrt((1 - e^{-2 kappa dt}) / (2 kappa)) xi,
+    xi ~ N(0, 1) from (seed, step counter) (decay and noise hold the two factors)."""
     w = wp.tid()
     state = wp.rand_init(seeds[w], counter[w])
     counter[w] = counter[w] + 1
     xi = wp.vec3(wp.randn(state), wp.randn(state), wp.randn(state))
     mu = target[w]
-    m = mean[w]
-    mean[w] = mu + wp.cw_mul(m - mu, decay) + wp.cw_mul(noise, xi)
+    mean[w] = mu + wp.cw_mul(mean[w] - mu, decay) + wp.cw_mul(noise, xi)
 
 
 @wp.kernel
 def advect(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32), h: wp.vec3, dt: float,
-           out: wp.array4d(dtype=wp.vec3)):
-    """Semi-Lagrangian advection (Stable Fluids): RK2 backtrace, trilinear sample of u at the foot."""
-    w, i, j, k = wp.tid()
-    if solid[w, i, j, k] != 0:
-        out[w, i, j, k] = wp.vec3(0.0)
-        return
-    x = cell_centre(i, j, k, h)
-    mid = x - 0.5 * dt * u[w, i, j, k]
-    foot = x - dt * sample_vec3(u, w, mid, h)
-    out[w, i, j, k] = sample_vec3(u, w, foot, h)
+           per_thread: int, out: wp.array4d(dtype=wp.vec3)):
+    """Semi-Lagrangian advection of Eq. (momentum): out(x) = u(x - dt u(x - dt/2 u(x))) (RK2
+    backtrace, trilinear sampling clamped to the grid); 0 in obstacles."""
+    w, i, j, t = wp.tid()
+    for n in range(per_thread):
+        k = t * per_thread + n
+        v = wp.vec3(0.0)
+        if solid[w, i, j, k] == 0:
+            x = cell_centre(i, j, k, h)
+            mid = x - (0.5 * dt) * u[w, i, j, k]
+            v = sample_vec3(u, w, x - dt * sample_vec3(u, w, mid, h), h)
+        out[w, i, j, k] = v
 
 
 @wp.kernel
 def diffuse_jacobi(u0: wp.array4d(dtype=wp.vec3), u: wp.array4d(dtype=wp.vec3),
-                   solid: wp.array4d(dtype=wp.int32), alpha: wp.vec3,
+                   solid: wp.array4d(dtype=wp.int32), alpha: wp.vec3, per_thread: int,
                    out: wp.array4d(dtype=wp.vec3)):
-    """One Jacobi sweep of implicit viscosity (I - nu dt lap) u = u0, alpha = nu dt / h^2.
-    Neighbours: obstacle cells give u = 0 (no slip), open faces zero gradient, the ground mirrors w."""
-    w, i, j, k = wp.tid()
-    if solid[w, i, j, k] != 0:
-        out[w, i, j, k] = wp.vec3(0.0)
-        return
-    n = wp.vec3i(u.shape[1], u.shape[2], u.shape[3])
-    c = wp.vec3i(i, j, k)
-    uc = u[w, i, j, k]
-    acc = wp.vec3(0.0)
-    diag = float(1.0)
-    for d in range(6):
-        a = d // 2
-        q = c
-        q[a] = c[a] + 2 * (d % 2) - 1
-        nb = uc
-        if q[a] < 0 and a == 2:
-            nb = wp.vec3(uc[0], uc[1], -uc[2])
-        elif q[a] >= 0 and q[a] < n[a]:
-            if solid[w, q[0], q[1], q[2]] != 0:
-                nb = wp.vec3(0.0)
-            else:
-                nb = u[w, q[0], q[1], q[2]]
-        acc += alpha[a] * nb
-        diag += alpha[a]
-    out[w, i, j, k] = (u0[w, i, j, k] + acc) / diag
+    """One Jacobi sweep of the implicit viscous step of Eq. (momentum), (I - nu dt lap) u = u0,
+    alpha = nu dt / h^2. Neighbours: obstacle cells u = 0 (no slip), domain faces zero gradient,
+    the ground mirrors w (no penetration)."""
+    w, i, j, t = wp.tid()
+    n3 = wp.vec3i(u.shape[1], u.shape[2], u.shape[3])
+    for n in range(per_thread):
+        k = t * per_thread + n
+        v = wp.vec3(0.0)
+        if solid[w, i, j, k] == 0:
+            c = wp.vec3i(i, j, k)
+            uc = u[w, i, j, k]
+            acc = wp.vec3(0.0)
+            for d in range(6):
+                a = d // 2
+                q = c
+                q[a] = c[a] + 2 * (d % 2) - 1
+                nb = uc
+                if q[a] < 0 and a == 2:
+                    nb = wp.vec3(uc[0], uc[1], -uc[2])
+                elif q[a] >= 0 and q[a] < n3[a]:
+                    nb = wp.where(solid[w, q[0], q[1], q[2]] != 0, wp.vec3(0.0), u[w, q[0], q[1], q[2]])
+                acc += alpha[a] * nb
+            v = (u0[w, i, j, k] + acc) / (1.0 + 2.0 * (alpha[0] + alpha[1] + alpha[2]))
+        out[w, i, j, k] = v
 
 
 @wp.kernel
-def force(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3),
-          solid: wp.array4d(dtype=wp.int32), h: wp.vec3, z_ref: float, alpha_s: float,
-          relax: float, drag: float, drag_cells: int, out: wp.array4d(dtype=wp.vec3)):
-    """External forcing f, ground drag and obstacle zeroing, fused.
-
+def force(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32),
+          h: wp.vec3, z_ref: float, alpha_s: float, relax: float, drag: float, drag_cells: int,
+          per_thread: int, out: wp.array4d(dtype=wp.vec3)):
+    """External forcing f of Eq. (momentum), ground drag and obstacle zeroing, fused:
     u <- u + relax (U(z) - u), U(z) = (z / z_ref)^alpha_s m (power-law shear times the OU mean
     vector m), relax = 1 - exp(-dt / T_f); then u *= 1 - c (1 - k / n) in the lowest n cells
     (k = 0 at the ground); u = 0 inside obstacles. out may alias u."""
-    w, i, j, k = wp.tid()
-    if solid[w, i, j, k] != 0:
-        out[w, i, j, k] = wp.vec3(0.0)
-        return
-    z = (float(k) + 0.5) * h[2]
-    target = wp.pow(z / z_ref, alpha_s) * mean[w]
-    v = u[w, i, j, k]
-    v = v + relax * (target - v)
-    if k < drag_cells:
-        v = v * (1.0 - drag * (1.0 - float(k) / float(drag_cells)))
-    out[w, i, j, k] = v
+    w, i, j, t = wp.tid()
+    m = mean[w]
+    for n in range(per_thread):
+        k = t * per_thread + n
+        v = wp.vec3(0.0)
+        if solid[w, i, j, k] == 0:
+            target = wp.pow(((float(k) + 0.5) * h[2]) / z_ref, alpha_s) * m
+            v = u[w, i, j, k]
+            v = v + relax * (target - v)
+            if k < drag_cells:
+                v = v * (1.0 - drag * (1.0 - float(k) / float(drag_cells)))
+        out[w, i, j, k] = v
 
 
 @wp.kernel
-def divergence_plain(u: wp.array4d(dtype=wp.vec3), flags: wp.array4d(dtype=wp.int32),
-                     solid: wp.array4d(dtype=wp.int32), inv_h: wp.vec3, div: wp.array4d(dtype=float)):
-    """b = D u: net outflow of the face velocities of each fluid cell per volume (0 in obstacles)."""
-    w, i, j, k = wp.tid()
-    if solid[w, i, j, k] != 0:
-        div[w, i, j, k] = 0.0
-        return
-    f = flags[w, i, j, k]
-    b = float(0.0)
-    for a in range(3):
-        b += (face_vel(u, f, w, i, j, k, 2 * a + 1) - face_vel(u, f, w, i, j, k, 2 * a)) * inv_h[a]
-    div[w, i, j, k] = b
+def divergence(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3,
+               per_thread: int, div: wp.array4d(dtype=float)):
+    """b = D u of every cell (0 where the mask is 0), the right-hand side of L p = b."""
+    w, i, j, t = wp.tid()
+    for n in range(per_thread):
+        k = t * per_thread + n
+        m = mask[w, i, j, k]
+        div[w, i, j, k] = wp.where(m == 0, 0.0, divergence_at(u, m, w, i, j, k, inv_h))
 
 
 @wp.kernel
-def sor_sweep(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), flags: wp.array4d(dtype=wp.int32),
-              solid: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, omega: float, colour: int):
-    """One colour of a red-black SOR sweep on L p = b (cells with (i+j+k) % 2 == colour).
+def sor_weights(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, wxy: wp.array4d(dtype=wp.vec4),
+                wz: wp.array4d(dtype=wp.vec4)):
+    """Per-cell SOR weights (saves decoding the mask in every sweep): wxy = FLUID weights 1/h^2 of
+    the (-x, +x, -y, +y) neighbours, wz = (-z, +z, 1/diag, 0); all 0 where the mask is 0."""
+    w, i, j, k = wp.tid()
+    m = mask[w, i, j, k]
+    fm = wp.cw_mul(fluid_minus(m), inv_h2)
+    fp = wp.cw_mul(fluid_plus(m), inv_h2)
+    inv_diag = wp.where(m == 0, 0.0, 1.0 / diagonal(m, inv_h2))
+    wxy[w, i, j, k] = wp.vec4(fm[0], fp[0], fm[1], fp[1])
+    wz[w, i, j, k] = wp.vec4(fm[2], fp[2], inv_diag, 0.0)
 
-    Launched over (nworld, nx, ny, ceil(nz/2)): thread kk updates k = 2 kk + ((i+j+colour) & 1)."""
-    w, i, j, kk = wp.tid()
-    k = 2 * kk + ((i + j + colour) & 1)
-    if k >= p.shape[3]:
-        return
-    if solid[w, i, j, k] != 0:
-        return
-    f = flags[w, i, j, k]
-    acc = float(0.0)
-    diag = float(0.0)
-    for d in range(6):
-        kind = face_kind(f, d)
-        a = d // 2
-        if kind == FACE_FLUID:
-            s = 2 * (d % 2) - 1
-            pn = float(0.0)
-            if a == 0:
-                pn = p[w, i + s, j, k]
-            elif a == 1:
-                pn = p[w, i, j + s, k]
-            else:
-                pn = p[w, i, j, k + s]
-            acc += inv_h2[a] * pn
-            diag += inv_h2[a]
-        elif kind == FACE_OPEN:
-            diag += 2.0 * inv_h2[a]
-    if diag > 0.0:
-        pc = p[w, i, j, k]
-        p[w, i, j, k] = pc + omega * ((acc - b[w, i, j, k]) / diag - pc)
+
+@wp.kernel
+def sor_sweep(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
+              wz: wp.array4d(dtype=wp.vec4), omega: float, colour: int, per_thread: int):
+    """One colour of a red-black SOR sweep on L p = b (Young 1971): cells with
+    (i + j + k) % 2 == colour get p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p).
+
+    Launched over (nworld, nx, ny, ceil(ceil(nz / 2) / per_thread)); thread t updates the cells
+    k = 2 (t per_thread + n) + ((i + j + colour) & 1) of its colour. Neighbour indices are
+    clamped; a clamped neighbour always has weight 0."""
+    w, i, j, t = wp.tid()
+    nz = p.shape[3]
+    im = wp.max(i - 1, 0)
+    ip = wp.min(i + 1, p.shape[1] - 1)
+    jm = wp.max(j - 1, 0)
+    jp = wp.min(j + 1, p.shape[2] - 1)
+    for n in range(per_thread):
+        k = 2 * (t * per_thread + n) + ((i + j + colour) & 1)
+        if k < nz:
+            c = wz[w, i, j, k]
+            if c[2] > 0.0:
+                a = wxy[w, i, j, k]
+                acc = (a[0] * p[w, im, j, k] + a[1] * p[w, ip, j, k] + a[2] * p[w, i, jm, k]
+                       + a[3] * p[w, i, jp, k] + c[0] * p[w, i, j, wp.max(k - 1, 0)]
+                       + c[1] * p[w, i, j, wp.min(k + 1, nz - 1)])
+                pc = p[w, i, j, k]
+                p[w, i, j, k] = pc + omega * ((acc - b[w, i, j, k]) * c[2] - pc)
 
 
 @wp.kernel
 def subtract_gradient(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float),
-                      flags: wp.array4d(dtype=wp.int32), solid: wp.array4d(dtype=wp.int32),
-                      inv_h: wp.vec3):
-    """u <- u - A G p (Helmholtz-Hodge correction of the cell velocities)."""
-    w, i, j, k = wp.tid()
-    if solid[w, i, j, k] != 0:
-        return
-    u[w, i, j, k] = u[w, i, j, k] - cell_grad(p, flags[w, i, j, k], w, i, j, k, inv_h)
+                      mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3, per_thread: int):
+    """Helmholtz-Hodge correction u <- u - A G p (cells with mask 0 are left as they are)."""
+    w, i, j, t = wp.tid()
+    for n in range(per_thread):
+        k = t * per_thread + n
+        m = mask[w, i, j, k]
+        if m != 0:
+            u[w, i, j, k] = u[w, i, j, k] - cell_grad(p, m, w, i, j, k, inv_h)
 
 
+# ----------------------------------------------------------------------------------------------
+# diagnostics
+# ----------------------------------------------------------------------------------------------
 @wp.kernel
-def poisson_residual(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float),
-                     flags: wp.array4d(dtype=wp.int32), solid: wp.array4d(dtype=wp.int32),
-                     inv_h: wp.vec3, sum_sq: wp.array(dtype=float), fluid_cells: wp.array(dtype=float)):
-    """Per world: sum of (b - L p)^2 and number of fluid cells (diagnostic)."""
+def poisson_residual(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), mask: wp.array4d(dtype=wp.int32),
+                     solid: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3,
+                     sum_sq: wp.array(dtype=float), fluid_cells: wp.array(dtype=float)):
+    """Per world: sum over fluid cells of (b - L p)^2, and the number of fluid cells."""
     w, i, j, k = wp.tid()
     if solid[w, i, j, k] != 0:
         return
-    r = b[w, i, j, k] - laplacian(p, flags[w, i, j, k], w, i, j, k, inv_h)
+    m = mask[w, i, j, k]
+    r = b[w, i, j, k] - laplacian(p, m, w, i, j, k, inv_h2)
     wp.atomic_add(sum_sq, w, r * r)
     wp.atomic_add(fluid_cells, w, 1.0)
 
 
+@wp.func
+def rc_velocity(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float), mask: wp.array4d(dtype=wp.int32),
+                w: int, i: int, j: int, k: int, inv_h: wp.vec3) -> wp.vec3:
+    """u + A G p: the cell velocity before its pressure correction."""
+    return u[w, i, j, k] + cell_grad(p, mask[w, i, j, k], w, i, j, k, inv_h)
+
+
 @wp.kernel
 def divergence_rhie_chow(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float),
-                         flags: wp.array4d(dtype=wp.int32), solid: wp.array4d(dtype=wp.int32),
-                         inv_h: wp.vec3, div: wp.array4d(dtype=float)):
-    """Divergence of the Rhie-Chow face fluxes F = mean(u + A G p) - G p (0 in obstacles)."""
+                         mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3, div: wp.array4d(dtype=float)):
+    """Divergence of the Rhie-Chow face fluxes: D mean(u + A G p) - L p (0 where the mask is 0)."""
     w, i, j, k = wp.tid()
-    if solid[w, i, j, k] != 0:
+    m = mask[w, i, j, k]
+    if m == 0:
         div[w, i, j, k] = 0.0
         return
-    f = flags[w, i, j, k]
-    b = float(0.0)
-    for a in range(3):
-        b += (face_vel(u, f, w, i, j, k, 2 * a + 1) - face_vel(u, f, w, i, j, k, 2 * a)) * inv_h[a]
-    # the pressure part: D mean(A G p) - D G p
-    g = cell_grad(p, f, w, i, j, k, inv_h)
-    c = wp.vec3i(i, j, k)
-    for d in range(6):
-        a = d // 2
-        s = 2 * (d % 2) - 1
-        kind = face_kind(f, d)
-        ga = float(0.0)
-        if kind == FACE_OPEN:
-            ga = g[a]
-        elif kind == FACE_FLUID:
-            q = c
-            q[a] = c[a] + s
-            gq = cell_grad(p, flags[w, q[0], q[1], q[2]], w, q[0], q[1], q[2], inv_h)
-            ga = 0.5 * (g[a] + gq[a])
-        b += float(s) * ga * inv_h[a]
-    b -= laplacian(p, f, w, i, j, k, inv_h)
-    div[w, i, j, k] = b
+    nx = u.shape[1] - 1
+    ny = u.shape[2] - 1
+    nz = u.shape[3] - 1
+    vc = rc_velocity(u, p, mask, w, i, j, k, inv_h)
+    vp = wp.vec3(rc_velocity(u, p, mask, w, wp.min(i + 1, nx), j, k, inv_h)[0],
+                 rc_velocity(u, p, mask, w, i, wp.min(j + 1, ny), k, inv_h)[1],
+                 rc_velocity(u, p, mask, w, i, j, wp.min(k + 1, nz), inv_h)[2])
+    vm = wp.vec3(rc_velocity(u, p, mask, w, wp.max(i - 1, 0), j, k, inv_h)[0],
+                 rc_velocity(u, p, mask, w, i, wp.max(j - 1, 0), k, inv_h)[1],
+                 rc_velocity(u, p, mask, w, i, j, wp.max(k - 1, 0), inv_h)[2])
+    fp = wp.cw_mul(fluid_plus(m), 0.5 * (vc + vp)) + wp.cw_mul(open_plus(m), vc)
+    fm = wp.cw_mul(fluid_minus(m), 0.5 * (vc + vm)) + wp.cw_mul(open_minus(m), vc)
+    inv_h2 = wp.cw_mul(inv_h, inv_h)
+    div[w, i, j, k] = wp.dot(fp - fm, inv_h) - laplacian(p, m, w, i, j, k, inv_h2)
