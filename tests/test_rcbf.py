@@ -1,8 +1,8 @@
 """Truths of the safety layer, Eq. (rcbf_qp): barriers, minimality, feasibility, closed-loop safety."""
 from __future__ import annotations
 
-import itertools
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -271,7 +271,7 @@ def test_straight_at_an_obstacle_at_vmax_never_enters_the_margin():
     centre = np.column_stack([rng.uniform(60, 200, w), rng.uniform(40, 90, w), rng.uniform(20, 40, w)])
     rad = rng.uniform(5.0, 12.0, w)
     obs[:, 0, :3], obs[:, 0, 3] = centre, rad
-    # two more spheres far behind the start, so the approach is to the first one
+    # in half of the worlds a second sphere, far off near one end of the domain
     obs[:, 1] = np.column_stack([centre + [0.0, 0.0, 0.0], rad])
     obs[:, 1, 0] = np.where(centre[:, 0] > 128, 12.0, 244.0)
     obs[:, 1, 3] = 5.0
@@ -298,8 +298,8 @@ def test_straight_at_an_obstacle_at_vmax_never_enters_the_margin():
     assert np.all(h_min[:, :k][used] >= 0.0)
     assert np.all(h_min[:, k:] >= CFG.band_margin - 1e-6)       # z stayed in [4.5, 59.5]
     assert decay_ok
-    # the filter really worked: the sample came close to the margin
-    assert np.min(h_min[:, 0]) < CFG.delta_s + 0.05
+    # the filter really worked: every episode reached the margin of the sphere it flew at
+    assert np.all(h_min[:, 0] < CFG.delta_s + 0.05)
 
 
 def test_band_barriers_keep_z_inside_the_flight_band():

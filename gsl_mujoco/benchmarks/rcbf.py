@@ -117,11 +117,8 @@ def run(args) -> dict:
     }
     worlds = [int(v) for v in str(args.worlds).split(",")]
     out = {"obstacles": args.obstacles, "steps": args.steps, "results": {}}
-    try:
-        from tqdm import tqdm
-    except ImportError:   # tqdm is a dependency; keep the benchmark usable without it
-        def tqdm(x, **_):
-            return x
+    from tqdm import tqdm
+
     jobs = [(w, name) for w in worlds for name in variants]
     for w, name in tqdm(jobs, desc="rcbf bench"):
         cfg = variants[name]
