@@ -71,6 +71,8 @@ def fly(make_filter, w: int, k: int, steps: int, seed: int, workload: str) -> di
         solved += int((info["iterations"] > 0).sum())
         iters += int(info["iterations"].sum())
         r = r + cfg.dt * u_safe
+    # qps_per_s: QPs that went to ProxSuite per second of filter time (fast-path worlds included in
+    # the time); world_step_us: filter time per world and step, the number a rollout pays.
     return {"step_ms": 1e3 * elapsed / steps, "world_step_us": 1e6 * elapsed / (steps * w),
             "world_steps_per_s": steps * w / elapsed, "solver_fraction": solved / (steps * w),
             "qps_per_s": solved / elapsed if solved else None,
@@ -106,6 +108,8 @@ def closed_form_vs_qp(n: int, seed: int) -> dict:
 
 
 def run(args) -> dict:
+    from tqdm import tqdm
+
     from ..config import RCBFConfig
     from ..safety import RCBF
 
@@ -117,8 +121,6 @@ def run(args) -> dict:
     }
     worlds = [int(v) for v in str(args.worlds).split(",")]
     out = {"obstacles": args.obstacles, "steps": args.steps, "results": {}}
-    from tqdm import tqdm
-
     jobs = [(w, name) for w in worlds for name in variants]
     for w, name in tqdm(jobs, desc="rcbf bench"):
         cfg = variants[name]
