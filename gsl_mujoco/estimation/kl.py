@@ -35,7 +35,7 @@ def _log_softmax(c: np.ndarray, tau: float, m: np.ndarray) -> np.ndarray:
     z = np.where(m, c / tau, -np.inf)
     top = np.max(z, axis=1, keepdims=True)
     top = np.where(np.isfinite(top), top, 0.0)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):           # empty rows give NaN, masked later
         return z - top - np.log(np.sum(np.exp(z - top), axis=1, keepdims=True))
 
 
@@ -50,7 +50,8 @@ def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
     m = _mask(obs, mask)
     log_q = _log_softmax(min_max(obs, m), tau, m)
     log_p = _log_softmax(min_max(pred, m), tau, m)
-    terms = np.where(m, np.exp(log_q) * (log_q - log_p), 0.0)
+    with np.errstate(invalid="ignore"):
+        terms = np.where(m, np.exp(log_q) * (log_q - log_p), 0.0)
     return np.maximum(terms.sum(axis=1), 0.0)                          # >= 0 up to round-off
 
 
