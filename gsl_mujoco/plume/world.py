@@ -39,7 +39,8 @@ def _drift_kernel(pos: wp.array(dtype=wp.vec3), home: wp.array(dtype=wp.vec3),
     h = home[w]
     d = pos[w] - h
     q = h + wp.cw_mul(axes, decay * d + noise * wp.vec3(ex, ey, ez)) + wp.cw_mul(wp.vec3(1.0) - axes, d)
-    q = wp.vec3(wp.clamp(q[0], 0.0, domain[0]), wp.clamp(q[1], 0.0, domain[1]), wp.clamp(q[2], 0.0, domain[2]))
+    q = wp.vec3(wp.clamp(q[0], 0.0, domain[0]), wp.clamp(q[1], 0.0, domain[1]),
+                wp.clamp(q[2], 0.0, domain[2]))
     pos[w] = push_out(q, obstacles, counts, w)
 
 

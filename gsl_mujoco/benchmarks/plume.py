@@ -1,0 +1,139 @@
+"""``gsl bench plume``: speed of the plume world — puff concentration kernel vs numpy, wind solver
+steps and phases, batched wind throughput, full control steps. Compile time is excluded (warm-up)."""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+NAME = "plume"
+HELP = "plume world speed: concentration kernel vs numpy, wind step and phases, control step"
+
+WIND_WORLDS = 16           # nworld of the batched wind throughput measurement (brief)
+NUMPY_POINTS = 8192        # numpy is timed on this many of the points (its rate does not depend on P)
+SKIP_SAMPLE = 4096         # points used to measure the fraction of puff terms the kernel's cutoff skips
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--device", default="cpu", help="Warp device: cpu or cuda")
+    parser.add_argument("--puffs", type=int, default=2048, help="active puffs per world")
+    parser.add_argument("--points", type=int, default=65536, help="query points per world")
+    parser.add_argument("--repeats", type=int, default=5, help="timed repeats (median reported)")
+
+
+def _median_ms(fn, repeats: int, sync) -> float:
+    times = []
+    for _ in range(repeats):
+        sync()
+        t = time.perf_counter()
+        fn()
+        sync()
+        times.append(1e3 * (time.perf_counter() - t))
+    return statistics.median(times)
+
+
+def _plume_puffs(cfg, n: int, device: str):
+    """A PuffSet holding n active puffs of a plume in uniform wind (released for real, n * tau_e s)."""
+    import numpy as np
+
+    from ..plume import PuffSet, UniformWind
+
+    wind = UniformWind(cfg, 1, device)
+    wind.reset([0], np.zeros((1, 0, 4)), [0], mean_speed=[1.5], direction=[0.0])
+    puffs = PuffSet(cfg, 1, device)
+    puffs.reset([0], [[20.0, 64.0, 2.0]])
+    steps = int(round(n * cfg.release_interval / cfg.control_dt))
+    for _ in range(steps):
+        puffs.step(cfg.control_dt, wind)
+    return puffs
+
+
+def run(args) -> dict:
+    import numpy as np
+    import warp as wp
+
+    from ..config import ConfigError, PlumeConfig
+    from ..plume import PlumeWorld, WindField, concentration
+    from ..plume.puffs import EXP_CUTOFF
+    from ..warp_util import resolve_device
+
+    if args.puffs < 1 or args.points < 1 or args.repeats < 1:
+        raise ConfigError(f"--puffs {args.puffs}, --points {args.points}, --repeats {args.repeats} "
+                          f"must all be >= 1")
+    device = resolve_device(args.device)
+    sync = lambda: wp.synchronize_device(device)  # noqa: E731
+    rng = np.random.default_rng(0)
+    out = {"device": device, "puffs": args.puffs, "points": args.points, "repeats": args.repeats}
+
+    # --- concentration: Warp kernel vs vectorised float64 numpy, same puffs and points ---
+    cfg = PlumeConfig(puff_capacity=args.puffs)
+    puffs = _plume_puffs(cfg, args.puffs, device)
+    snap = puffs.snapshot()
+    lo, hi = snap["pos"].min(0) - 2 * snap["sigma"].max(0), snap["pos"].max(0) + 2 * snap["sigma"].max(0)
+    lo[2] = 0.0
+    pts = rng.uniform(lo, hi, (1, args.points, 3)).astype(np.float32)   # queries over the plume's box
+    dev_pts = wp.array(pts[0], dtype=wp.vec3, device=device).reshape((1, args.points))
+    puffs.concentration(dev_pts)                                           # warm-up (compile)
+    ms = _median_ms(lambda: puffs.concentration(dev_pts), args.repeats, sync)
+    evals = args.puffs * args.points
+    out["concentration_ms"] = ms
+    out["puff_evals_per_s"] = evals / (ms * 1e-3)
+    sub = pts[0, :min(NUMPY_POINTS, args.points)].astype(np.float64)
+    np_ms = _median_ms(lambda: concentration(sub, snap["pos"], snap["sigma"], snap["mass"]),
+                       max(1, min(args.repeats, 3)), lambda: None)
+    out["numpy_puff_evals_per_s"] = args.puffs * len(sub) / (np_ms * 1e-3)
+    out["speedup"] = out["puff_evals_per_s"] / out["numpy_puff_evals_per_s"]
+    got = puffs.concentration(dev_pts)[0, :len(sub)]
+    ref = concentration(sub, snap["pos"], snap["sigma"], snap["mass"])
+    out["max_rel_error_vs_float64"] = float(np.abs(got - ref).max() / ref.max())
+    d = sub[:SKIP_SAMPLE, None, :] - snap["pos"][None]
+    e = (d ** 2 / (2 * snap["sigma"][None] ** 2)).sum(-1)
+    out["cutoff_skipped_fraction"] = float((e >= EXP_CUTOFF).mean())
+
+    # --- wind solver: one fluid step on the default 64x32x32 grid, nworld 1, and its phases ---
+    pcfg = PlumeConfig()
+    none = np.zeros((1, 0, 4))
+    wind = WindField(pcfg, 1, device, profile=True)
+    wind.reset([0], none, [0])
+    for _ in range(3):
+        wind.step()
+    phases = {}
+    totals = []
+    for _ in range(args.repeats):
+        wind.step()
+        for k, v in wind.last_timings.items():
+            phases.setdefault(k, []).append(v)
+        totals.append(wind.last_timings["total"])
+    out["wind_step_ms"] = statistics.median(totals)
+    out["wind_phase_ms"] = {k: statistics.median(v) for k, v in phases.items() if k != "total"}
+    out["pressure_residual"] = float(wind.pressure_residual()[0])
+    out["grid"] = list(pcfg.grid)
+
+    # --- batched wind throughput ---
+    many = WindField(pcfg, WIND_WORLDS, device)
+    many.reset(np.arange(WIND_WORLDS), np.zeros((WIND_WORLDS, 0, 4)), np.zeros(WIND_WORLDS, int))
+    many.step()
+    ms = _median_ms(many.step, args.repeats, sync)
+    out["wind_world_steps_per_s"] = WIND_WORLDS / (ms * 1e-3)
+    out["wind_worlds"] = WIND_WORLDS
+
+    # --- full control step: source, puffs, fluid substeps ---
+    world = PlumeWorld(pcfg, 1, device)
+    world.reset([0], [[40.0, 64.0, 2.0]], none, [0])
+    for _ in range(20):                       # some puffs in flight, kernels compiled
+        world.step()
+    out["plume_control_step_ms"] = _median_ms(world.step, args.repeats, sync)
+    return out
+
+
+def main(argv=None) -> int:
+    from ..commands.bench import machine_info
+
+    parser = argparse.ArgumentParser(prog="bench/plume.py", description=HELP,
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_arguments(parser)
+    result = run(parser.parse_args(argv))
+    result.setdefault("host", machine_info())
+    print(json.dumps(result, indent=2, sort_keys=True))
+    return 0
