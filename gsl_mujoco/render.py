@@ -25,6 +25,7 @@ MAX_PUFFS = 400                   # puffs drawn per frame (ours: a subsample kee
 PUFF_ALPHA = (0.06, 0.35)         # alpha of the faintest / densest puff (ours)
 PATH_SEGMENTS = 300               # capsules of the flown path at most (ours)
 PATH_WIDTH = 0.08                 # capsule radius of the path [m] (ours)
+PATH_WIDTH_TOP = 0.6              # ... on the top camera, ~0.5 px at 640 px over 256 m (ours)
 PATH_RGBA = (1.0, 0.55, 0.0, 0.9)
 HALO_RADIUS = 2.5                 # drone halo on the top camera [m] (ours)
 _EXTRA_GEOMS = MAX_PUFFS + PATH_SEGMENTS + 8
@@ -101,7 +102,7 @@ def _add_puffs(scene, task, max_puffs: int) -> int:
     return drawn
 
 
-def _add_path(scene, path) -> None:
+def _add_path(scene, path, width: float) -> None:
     pts = np.asarray(path, np.float64)
     if len(pts) < 2:
         return
@@ -115,7 +116,7 @@ def _add_path(scene, path) -> None:
         g = scene.geoms[scene.ngeom]
         mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), _IDENTITY,
                             np.asarray(PATH_RGBA, np.float32))
-        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, PATH_WIDTH, a, b)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, width, a, b)
         scene.ngeom += 1
 
 
@@ -134,7 +135,7 @@ def render_frame(env_or_physics, camera: str = "chase", width: int = 320, height
         if plume:
             _add_puffs(r.scene, task, max_puffs)
         if path:
-            _add_path(r.scene, task.context.path)
+            _add_path(r.scene, task.context.path, PATH_WIDTH_TOP if camera == "top" else PATH_WIDTH)
     if camera == "top":
         _add_geom(r.scene, mujoco.mjtGeom.mjGEOM_SPHERE, (HALO_RADIUS, 0, 0), physics.drone_position()
                   if hasattr(physics, "drone_position") else physics.named.data.qpos["drone_root"][:3],

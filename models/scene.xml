@@ -10,7 +10,8 @@
   solver and the safety layer get (gsl_mujoco/tasks/gsl.py).
 
   Names used by the code: geoms "floor", "source", "estimate", "obstacle0".."obstacle7";
-  cameras "top" and (added by scene.py) "chase"; material "obstacle".
+  cameras "top", "overview" and (added by scene.py) "chase"; material "obstacle". Geoms carry an
+  explicit rgba (it overrides the material's colour), so the code shows/hides them by geom_rgba alpha.
 -->
 <mujoco model="gsl_scene">
   <include file="quadrotor.xml"/>
@@ -36,7 +37,7 @@
     <material name="ground" texture="ground" texrepeat="32 16" reflectance="0"/>
     <material name="obstacle" rgba="0.62 0.58 0.54 1" specular="0.1"/>
     <material name="source" rgba="0.9 0.1 0.1 1" emission="0.6"/>
-    <material name="estimate" rgba="0.1 0.4 1.0 0" emission="0.6"/>
+    <material name="estimate" rgba="0.1 0.4 1.0 1" emission="0.6"/>
   </asset>
 
   <worldbody>
@@ -53,10 +54,10 @@
     <camera name="overview" mode="targetbody" target="drone" pos="128 -70 70" fovy="45"/>
 
     <!-- True source theta (moved every episode and, in Stage 3, every step). -->
-    <geom name="source" type="sphere" size="1.5" pos="128 64 0" material="source"
+    <geom name="source" type="sphere" size="1.5" pos="128 64 0" material="source" rgba="0.9 0.1 0.1 1"
           contype="0" conaffinity="0" group="1"/>
     <!-- Estimated source theta_hat: invisible (alpha 0) until the onboard autonomy sets one. -->
-    <geom name="estimate" type="sphere" size="1.5" pos="128 64 -50" material="estimate"
+    <geom name="estimate" type="sphere" size="1.5" pos="128 64 -100" material="estimate" rgba="0.1 0.4 1.0 0"
           contype="0" conaffinity="0" group="1"/>
 
     <!-- Obstacle slots: unused ones sit underground with alpha 0. -->

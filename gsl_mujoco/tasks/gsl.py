@@ -224,6 +224,8 @@ class GSLTask(base.Task):
             scene.place_marker(physics.model.ptr, "source", c.source[0])
         if c.estimate is not None:
             scene.place_marker(physics.model.ptr, "estimate", np.asarray(c.estimate).reshape(-1, 3)[0])
+        if self.plume_cfg.source_drift or c.estimate is not None:
+            mujoco.mj_kinematics(physics.model.ptr, physics.data.ptr)   # the moved markers' geom_xpos
         self._sense()
         self.outcome = self._decide_outcome()
 
