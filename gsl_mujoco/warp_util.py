@@ -9,10 +9,11 @@ _initialised = False
 
 
 def init_warp() -> None:
-    """Initialise Warp once, quietly (no per-module compile chatter on stdout)."""
+    """Initialise Warp once, quietly: no start-up banner or per-module load lines on stdout (they
+    would corrupt JSON printed by the benchmarks); warnings still reach stderr."""
     global _initialised
     if not _initialised:
-        wp.config.quiet = True
+        wp.config.log_level = wp.LOG_WARNING
         wp.init()
         _initialised = True
 
