@@ -54,6 +54,29 @@ def test_projection_removes_divergence_around_obstacles():
     assert before / fluid_rms(wf.divergence(), solid) > 1000.0             # measured 9.8e3
 
 
+def test_serial_cpu_solver_equals_red_black_sweeps():
+    """The CPU path (all sweeps in one thread) does exactly the updates of the GPU path (one
+    launch per colour), and the sweeps reduce the Poisson residual."""
+    import warp as wp
+
+    from gsl_mujoco.plume import wind_kernels as K
+
+    wf = make(nworld=2)
+    wf.reset([1, 2], np.repeat(SPHERES, 2, axis=0), [2, 1])
+    wf.step()
+    wf.pressure.zero_()
+    start = wf.pressure_residual()
+    args = [wf.pressure, wf._rhs, wf._wxy, wf._wz, wf.cfg.sor_omega]
+    wp.launch(K.sor_solve_serial, dim=2, inputs=args + [7])
+    serial = wf.pressure.numpy().copy()
+    assert np.all(wf.pressure_residual() < 0.5 * start)
+    wf.pressure.zero_()
+    for _ in range(7):
+        for colour in (0, 1):
+            wp.launch(K.sor_sweep, dim=wf._sor_dim, inputs=args + [colour])
+    assert np.array_equal(serial, wf.pressure.numpy())
+
+
 def test_no_mean_flow_into_obstacles():
     """Zero velocity in obstacle cells; the mean normal velocity on the fluid cells next to the
     sphere is ~0 relative to the free stream, while without projection flow piles into it."""

@@ -86,9 +86,7 @@ class WindField:
         cpu = self.device == "cpu"
         self._per = nz if cpu else 1
         self._dim = (W, nx, ny, nz // self._per)
-        half = (nz + 1) // 2                          # cells of one colour per column
-        self._per_sor = half if cpu else 1
-        self._sor_dim = (W, nx, ny, half // self._per_sor)
+        self._sor_dim = (W, nx, ny, (nz + 1) // 2)    # GPU: one thread per cell of one colour
         self._is_reset = False
 
     # ------------------------------------------------------------------------------------------
@@ -230,11 +228,16 @@ class WindField:
         cfg = self.cfg
         wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
                   outputs=[self._rhs], device=self.device)
-        for _ in range(cfg.sor_iterations):
-            for colour in (0, 1):
-                wp.launch(K.sor_sweep, dim=self._sor_dim,
-                          inputs=[self.pressure, self._rhs, self._wxy, self._wz, cfg.sor_omega,
-                                  colour, self._per_sor], device=self.device)
+        if self.device == "cpu":                      # Warp runs CPU threads serially anyway
+            wp.launch(K.sor_solve_serial, dim=self.nworld, inputs=[self.pressure, self._rhs, self._wxy, self._wz,
+                                                                   cfg.sor_omega, cfg.sor_iterations],
+                      device=self.device)
+        else:
+            for _ in range(cfg.sor_iterations):
+                for colour in (0, 1):
+                    wp.launch(K.sor_sweep, dim=self._sor_dim,
+                              inputs=[self.pressure, self._rhs, self._wxy, self._wz, cfg.sor_omega, colour],
+                              device=self.device)
         wp.launch(K.subtract_gradient, dim=self._dim,
                   inputs=[self.velocity, self.pressure, self._mask, self._inv_h, self._per],
                   device=self.device)

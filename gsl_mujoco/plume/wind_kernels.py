@@ -19,9 +19,11 @@ Each cell stores a face mask, built once per reset: bit d set if face d is FLUID
 is OPEN (d = 0:-x 1:+x 2:-y 3:+y 4:-z 5:+z); 0 in obstacle cells. A fluid cell whose faces are all
 closed also has mask 0: it has no flux, no divergence and is never updated.
 
-The step kernels take `per_thread`: each thread handles that many consecutive cells along z
-(launch dim (nworld, nx, ny, nz / per_thread)): a whole column on the CPU, where Warp runs threads
-serially and per-thread cost dominates simple kernels, one cell on a GPU.
+The pointwise step kernels take `per_thread`: each thread handles that many consecutive cells
+along z (launch dim (nworld, nx, ny, nz / per_thread)): a whole column on the CPU, where Warp runs
+threads serially and per-thread cost dominates simple kernels, one cell on a GPU. For the same
+reason the CPU runs all SOR sweeps of a world in one thread (sor_solve_serial), a GPU one colour
+per launch (sor_sweep); both do the same updates in the same order.
 """
 from __future__ import annotations
 
@@ -268,32 +270,45 @@ def sor_weights(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, wxy: wp.array
     wz[w, i, j, k] = wp.vec4(fm[2], fp[2], inv_diag, 0.0)
 
 
+@wp.func
+def sor_update(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
+               wz: wp.array4d(dtype=wp.vec4), omega: float, w: int, i: int, j: int, k: int):
+    """SOR update of one cell of L p = b (Young 1971): p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p).
+    Neighbour indices are clamped; a clamped neighbour always has weight 0."""
+    c = wz[w, i, j, k]
+    if c[2] > 0.0:
+        a = wxy[w, i, j, k]
+        nz = p.shape[3]
+        acc = (a[0] * p[w, wp.max(i - 1, 0), j, k] + a[1] * p[w, wp.min(i + 1, p.shape[1] - 1), j, k]
+               + a[2] * p[w, i, wp.max(j - 1, 0), k] + a[3] * p[w, i, wp.min(j + 1, p.shape[2] - 1), k]
+               + c[0] * p[w, i, j, wp.max(k - 1, 0)] + c[1] * p[w, i, j, wp.min(k + 1, nz - 1)])
+        pc = p[w, i, j, k]
+        p[w, i, j, k] = pc + omega * ((acc - b[w, i, j, k]) * c[2] - pc)
+
+
 @wp.kernel
 def sor_sweep(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
-              wz: wp.array4d(dtype=wp.vec4), omega: float, colour: int, per_thread: int):
-    """One colour of a red-black SOR sweep on L p = b (Young 1971): cells with
-    (i + j + k) % 2 == colour get p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p).
+              wz: wp.array4d(dtype=wp.vec4), omega: float, colour: int):
+    """One colour of a red-black SOR sweep (GPU path): launched over (nworld, nx, ny, ceil(nz / 2)),
+    thread kk updates the cell k = 2 kk + ((i + j + colour) & 1), of colour (i + j + k) % 2."""
+    w, i, j, kk = wp.tid()
+    k = 2 * kk + ((i + j + colour) & 1)
+    if k < p.shape[3]:
+        sor_update(p, b, wxy, wz, omega, w, i, j, k)
 
-    Launched over (nworld, nx, ny, ceil(ceil(nz / 2) / per_thread)); thread t updates the cells
-    k = 2 (t per_thread + n) + ((i + j + colour) & 1) of its colour. Neighbour indices are
-    clamped; a clamped neighbour always has weight 0."""
-    w, i, j, t = wp.tid()
-    nz = p.shape[3]
-    im = wp.max(i - 1, 0)
-    ip = wp.min(i + 1, p.shape[1] - 1)
-    jm = wp.max(j - 1, 0)
-    jp = wp.min(j + 1, p.shape[2] - 1)
-    for n in range(per_thread):
-        k = 2 * (t * per_thread + n) + ((i + j + colour) & 1)
-        if k < nz:
-            c = wz[w, i, j, k]
-            if c[2] > 0.0:
-                a = wxy[w, i, j, k]
-                acc = (a[0] * p[w, im, j, k] + a[1] * p[w, ip, j, k] + a[2] * p[w, i, jm, k]
-                       + a[3] * p[w, i, jp, k] + c[0] * p[w, i, j, wp.max(k - 1, 0)]
-                       + c[1] * p[w, i, j, wp.min(k + 1, nz - 1)])
-                pc = p[w, i, j, k]
-                p[w, i, j, k] = pc + omega * ((acc - b[w, i, j, k]) * c[2] - pc)
+
+@wp.kernel
+def sor_solve_serial(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
+                     wz: wp.array4d(dtype=wp.vec4), omega: float, iterations: int):
+    """All red-black SOR sweeps of one world in one thread (CPU path, launched over nworld): the
+    same updates in the same colour order as sor_sweep, without 2 launches per iteration."""
+    w = wp.tid()
+    for it in range(iterations):
+        for colour in range(2):
+            for i in range(p.shape[1]):
+                for j in range(p.shape[2]):
+                    for k in range((i + j + colour) & 1, p.shape[3], 2):
+                        sor_update(p, b, wxy, wz, omega, w, i, j, k)
 
 
 @wp.kernel
