@@ -60,7 +60,7 @@ class KinematicVehicle:
         self.reset(np.tile([cfg.domain[0] / 2, cfg.domain[1] / 2, cfg.z_min], (nworld, 1)))
 
     def reset(self, positions, seeds=None) -> np.ndarray:
-        """Place the worlds at Pi_Omega(positions) at rest; seeds (W,) int seed each d_k stream."""
+        """Place the worlds at Pi_Omega(positions) at rest; seeds (W,) seed each d_k stream (default 0..W-1)."""
         pos = check_batch("positions", positions, self.nworld)
         seeds = np.arange(self.nworld) if seeds is None else np.asarray(seeds)
         if seeds.shape != (self.nworld,):

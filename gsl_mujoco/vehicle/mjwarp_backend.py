@@ -204,7 +204,8 @@ class MjWarpQuadrotor:
         """One control step for all worlds (command clipped to v_max on the device) -> positions (W,3)."""
         n = control_substeps(self.cfg, dt)
         self._cmd.assign(check_batch("u_cmd", u_cmd, self.nworld).astype(np.float32))
-        self._wind.assign(check_batch("wind", wind, self.nworld).astype(np.float32))
+        wind = np.zeros((self.nworld, 3)) if wind is None else check_batch("wind", wind, self.nworld)
+        self._wind.assign(wind.astype(np.float32))
         with wp.ScopedDevice(self.device):
             graph = self._graphs.get(n)
             if graph is not None:

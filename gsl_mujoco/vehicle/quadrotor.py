@@ -206,10 +206,10 @@ class QuadrotorVehicle:
         return self.position
 
     def step(self, u_cmd, wind, dt: float | None = None) -> np.ndarray:
-        """One control step: fly the command (clipped to v_max) in the local wind; -> positions (W,3)."""
+        """One control step: fly the command (clipped to v_max) in the local wind (None: still air) -> (W,3)."""
         n = control_substeps(self.cfg, dt)
         cmd = clip_speed(check_batch("u_cmd", u_cmd, self.nworld), self.cfg.v_max)
-        wind = check_batch("wind", wind, self.nworld)
+        wind = np.zeros((self.nworld, 3)) if wind is None else check_batch("wind", wind, self.nworld)
         dr, h = self.drone, self.cfg.physics_dt
         for _ in range(n):
             qpos = np.array([d.qpos[dr.qpos:dr.qpos + 7] for d in self.datas])
