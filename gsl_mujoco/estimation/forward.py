@@ -19,7 +19,12 @@ integrated exactly between the ages 0 and A (two erf terms). Far downwind this i
 ground-reflected Gaussian plume Q / (2 pi |u| sigma_y sigma_z) exp(...) (the erf terms -> 1); near the
 source and upwind it stays smooth: the erf of the release time a = 0 takes the concentration to 0
 upwind over the along-wind puff size instead of a step. One pass, no quadrature nodes: ~40 array
-operations per (hypothesis, point) pair, all float64.
+operations per (hypothesis, point) pair (~100 ns on one CPU core).
+
+Accuracy against a dense sum of puffs (tests/test_forward.py): within 3% from ~40 m downwind; within
+~20 m of the source, where the buoyant rise (4.55 m/s) curves the path, within a factor of about 2 on
+the plume and lower in the crosswind tails. Per-point bins of ages with frozen sigma were tried and
+cost 3-10x more for little gain near the source, so the single closed form is used.
 """
 from __future__ import annotations
 
