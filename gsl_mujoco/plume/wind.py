@@ -87,6 +87,14 @@ class WindField:
         self._per = nz if cpu else 1
         self._dim = (W, nx, ny, nz // self._per)
         self._sor_dim = (W, nx, ny, (nz + 1) // 2)    # GPU: one thread per cell of one colour
+        # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
+        z = (np.arange(nz) + 0.5) * dz
+        k = np.arange(nz)
+        n = cfg.ground_drag_cells
+        drag = np.where(k < n, 1.0 - cfg.ground_drag * (1.0 - k / max(n, 1)), 1.0)
+        self._shear = wp.array((z / cfg.reference_height) ** cfg.shear_exponent, dtype=float, device=dev)
+        self._drag = wp.array(drag, dtype=float, device=dev)
+        self._no_drag = wp.ones(nz, dtype=float, device=dev)
         self._is_reset = False
 
     # ------------------------------------------------------------------------------------------
@@ -141,7 +149,7 @@ class WindField:
                   outputs=[self._wxy, self._wz], device=self.device)
         self.velocity.zero_()
         self.pressure.zero_()
-        self._force(self.velocity, relax=1.0, drag=0.0)   # u = forced power-law profile, 0 in obstacles
+        self._force(self.velocity, 1.0, self._no_drag)    # u = forced power-law profile, 0 in obstacles
         for _ in range(RESET_PROJECTIONS):
             self._project()
         self._is_reset = True
@@ -165,7 +173,7 @@ class WindField:
                         _ou_noise(cfg.ou_kappa_w, cfg.ou_sigma_w, dt))
         wp.launch(K.ou_mean_wind, dim=self.nworld, inputs=[self._seeds, self._counter, self._target,
                                                            self._mean, decay, noise], device=self.device)
-        self._force(advected, relax=-math.expm1(-dt / cfg.forcing_timescale), drag=cfg.ground_drag)
+        self._force(advected, -math.expm1(-dt / cfg.forcing_timescale), self._drag)
         t2 = self._tick()
         self._project()
         t3 = self._tick()
@@ -203,13 +211,10 @@ class WindField:
         return np.sqrt(self._res_sum.numpy() / np.maximum(self._res_cells.numpy(), 1.0)).astype(np.float64)
 
     # ------------------------------------------------------------------------------------------
-    def _force(self, src: wp.array, relax: float, drag: float) -> None:
-        """self.velocity <- forced, dragged, obstacle-zeroed src (src may be self.velocity)."""
-        cfg = self.cfg
-        wp.launch(K.force, dim=self._dim,
-                  inputs=[src, self._mean, self.solid, self.h, cfg.reference_height, cfg.shear_exponent,
-                          relax, drag, cfg.ground_drag_cells, self._per], outputs=[self.velocity],
-                  device=self.device)
+    def _force(self, src: wp.array, relax: float, keep: wp.array) -> None:
+        """self.velocity <- forced, dragged (per-level factors keep), obstacle-zeroed src (may alias)."""
+        wp.launch(K.force, dim=self._dim, inputs=[src, self._mean, self.solid, self._shear, keep, relax, self._per],
+                  outputs=[self.velocity], device=self.device)
 
     def _diffuse(self, dt: float) -> wp.array:
         """Implicit viscosity of the advected field self._scratch by Jacobi sweeps; returns the

@@ -225,23 +225,20 @@ def diffuse_jacobi(u0: wp.array4d(dtype=wp.vec3), u: wp.array4d(dtype=wp.vec3),
 
 @wp.kernel
 def force(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32),
-          h: wp.vec3, z_ref: float, alpha_s: float, relax: float, drag: float, drag_cells: int,
-          per_thread: int, out: wp.array4d(dtype=wp.vec3)):
+          shear: wp.array(dtype=float), keep: wp.array(dtype=float), relax: float, per_thread: int,
+          out: wp.array4d(dtype=wp.vec3)):
     """External forcing f of Eq. (momentum), ground drag and obstacle zeroing, fused:
-    u <- u + relax (U(z) - u), U(z) = (z / z_ref)^alpha_s m (power-law shear times the OU mean
-    vector m), relax = 1 - exp(-dt / T_f); then u *= 1 - c (1 - k / n) in the lowest n cells
-    (k = 0 at the ground); u = 0 inside obstacles. out may alias u."""
+    u <- keep[k] (u + relax (U(z) - u)), U(z) = shear[k] m with shear[k] = (z_k / z_ref)^alpha_s
+    (power-law profile times the OU mean vector m), relax = 1 - exp(-dt / T_f), keep[k] the drag
+    factor 1 - c (1 - k / n) of the lowest n levels (1 above); u = 0 inside obstacles. out may alias u."""
     w, i, j, t = wp.tid()
     m = mean[w]
     for n in range(per_thread):
         k = t * per_thread + n
         v = wp.vec3(0.0)
         if solid[w, i, j, k] == 0:
-            target = wp.pow(((float(k) + 0.5) * h[2]) / z_ref, alpha_s) * m
             v = u[w, i, j, k]
-            v = v + relax * (target - v)
-            if k < drag_cells:
-                v = v * (1.0 - drag * (1.0 - float(k) / float(drag_cells)))
+            v = keep[k] * (v + relax * (shear[k] * m - v))
         out[w, i, j, k] = v
 
 
@@ -272,16 +269,15 @@ def sor_weights(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, wxy: wp.array
 
 @wp.func
 def sor_update(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
-               wz: wp.array4d(dtype=wp.vec4), omega: float, w: int, i: int, j: int, k: int):
+               wz: wp.array4d(dtype=wp.vec4), omega: float, w: int, i: int, j: int, k: int,
+               im: int, ip: int, jm: int, jp: int):
     """SOR update of one cell of L p = b (Young 1971): p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p).
-    Neighbour indices are clamped; a clamped neighbour always has weight 0."""
+    im, ip, jm, jp: neighbour indices clamped to the grid (a clamped neighbour has weight 0)."""
     c = wz[w, i, j, k]
     if c[2] > 0.0:
         a = wxy[w, i, j, k]
-        nz = p.shape[3]
-        acc = (a[0] * p[w, wp.max(i - 1, 0), j, k] + a[1] * p[w, wp.min(i + 1, p.shape[1] - 1), j, k]
-               + a[2] * p[w, i, wp.max(j - 1, 0), k] + a[3] * p[w, i, wp.min(j + 1, p.shape[2] - 1), k]
-               + c[0] * p[w, i, j, wp.max(k - 1, 0)] + c[1] * p[w, i, j, wp.min(k + 1, nz - 1)])
+        acc = (a[0] * p[w, im, j, k] + a[1] * p[w, ip, j, k] + a[2] * p[w, i, jm, k] + a[3] * p[w, i, jp, k]
+               + c[0] * p[w, i, j, wp.max(k - 1, 0)] + c[1] * p[w, i, j, wp.min(k + 1, p.shape[3] - 1)])
         pc = p[w, i, j, k]
         p[w, i, j, k] = pc + omega * ((acc - b[w, i, j, k]) * c[2] - pc)
 
@@ -294,7 +290,8 @@ def sor_sweep(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.ar
     w, i, j, kk = wp.tid()
     k = 2 * kk + ((i + j + colour) & 1)
     if k < p.shape[3]:
-        sor_update(p, b, wxy, wz, omega, w, i, j, k)
+        sor_update(p, b, wxy, wz, omega, w, i, j, k, wp.max(i - 1, 0), wp.min(i + 1, p.shape[1] - 1),
+                   wp.max(j - 1, 0), wp.min(j + 1, p.shape[2] - 1))
 
 
 @wp.kernel
@@ -303,12 +300,21 @@ def sor_solve_serial(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy
     """All red-black SOR sweeps of one world in one thread (CPU path, launched over nworld): the
     same updates in the same colour order as sor_sweep, without 2 launches per iteration."""
     w = wp.tid()
+    nx = p.shape[1]
+    ny = p.shape[2]
+    nz = p.shape[3]
     for it in range(iterations):
         for colour in range(2):
-            for i in range(p.shape[1]):
-                for j in range(p.shape[2]):
-                    for k in range((i + j + colour) & 1, p.shape[3], 2):
-                        sor_update(p, b, wxy, wz, omega, w, i, j, k)
+            for i in range(nx):
+                im = wp.max(i - 1, 0)
+                ip = wp.min(i + 1, nx - 1)
+                for j in range(ny):
+                    jm = wp.max(j - 1, 0)
+                    jp = wp.min(j + 1, ny - 1)
+                    k = (i + j + colour) & 1
+                    while k < nz:
+                        sor_update(p, b, wxy, wz, omega, w, i, j, k, im, ip, jm, jp)
+                        k += 2
 
 
 @wp.kernel
