@@ -45,7 +45,14 @@ VISCOSITY_JACOBI_SWEEPS = 4
 
 
 class WindField:
-    """Batched wind u(x, t) on the collocated grid of grid.py, arrays (nworld, nx, ny, nz)."""
+    """Batched wind u(x, t) on the collocated grid of grid.py, arrays (nworld, nx, ny, nz).
+
+    Attributes: velocity (vec3 [m/s]), pressure (float, kinematic pressure times dt [m^2/s]),
+    solid (int32, 1 inside obstacles), obstacles (vec4 (nworld, max_obstacles)), obstacle_counts
+    (int32 (nworld,)), h (vec3 cell size [m]), nworld, cfg, device. With profile=True, step() fills
+    last_timings with ms per phase {"advection" (incl. viscosity), "forcing" (incl. the OU update),
+    "projection", "total"}, synchronising the device between phases.
+    """
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False):
         if not isinstance(cfg, PlumeConfig):

@@ -13,7 +13,9 @@ Divergence D (net face outflow per volume), face gradient G and the compact 7-po
 L = D G are built from these faces (finite volumes). Cell velocities are corrected with A G p, the
 mean of the two face gradients per axis (Rhie-Chow / approximate projection). "Divergence" in the
 diagnostics is that of the Rhie-Chow face fluxes F = mean(u + A G p) - G p; right after a solve
-it equals the Poisson residual b - L p.
+it equals the Poisson residual b - L p. The plain face means of the corrected cell velocities keep
+part of their divergence (the cell-to-cell checkerboard modes that A G cannot reach; one
+projection removes ~80% around obstacles), which the interpolation of the advection damps.
 
 Each cell stores a face mask, built once per reset: bit d set if face d is FLUID, bit 8 + d if it
 is OPEN (d = 0:-x 1:+x 2:-y 3:+y 4:-z 5:+z); 0 in obstacle cells. A fluid cell whose faces are all
