@@ -81,6 +81,14 @@ def test_trajectories_agree_between_backends():
     np.testing.assert_allclose(gpu.velocity, cpu.velocity, atol=2e-3)
     np.testing.assert_allclose(gpu.attitude, cpu.attitude, atol=1e-3)
     assert np.linalg.norm(p_cpu - start, axis=1).min() > 1.0     # they really flew
+    # resetting one world leaves the others flying, on both backends alike
+    cpu.reset(start, worlds=[1])
+    gpu.reset(start, worlds=[1])
+    np.testing.assert_allclose(gpu.position[1], start[1], atol=1e-5)
+    for k in range(5):
+        cmd, wind = rng.uniform(-6, 6, (nworld, 3)), rng.uniform(-3, 3, (nworld, 3))
+        p_cpu, p_gpu = cpu.step(cmd, wind), gpu.step(cmd, wind)
+    np.testing.assert_allclose(p_gpu, p_cpu, atol=1e-3)
     host = gpu.host_data(2)
     np.testing.assert_allclose(host.xpos[gpu.drone.body], p_gpu[2], atol=1e-5)
     # worlds are independent on the batched backend too: world 0 alone flies the same path
@@ -88,7 +96,7 @@ def test_trajectories_agree_between_backends():
                        mujoco.MjModel.from_xml_string(SCENE))
     one.reset(start[:1])
     rng = np.random.default_rng(0)
-    for k in range(20):
+    for k in range(25):
         cmd, wind = rng.uniform(-6, 6, (nworld, 3)), rng.uniform(-3, 3, (nworld, 3))
         p_one = one.step(cmd[:1], wind[:1])
     np.testing.assert_allclose(p_one[0], p_gpu[0], atol=1e-5)

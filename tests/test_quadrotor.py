@@ -159,3 +159,18 @@ def test_interface_and_sync():
     for w in range(2):
         np.testing.assert_allclose(fresh[w].xpos[body], v.position[w], atol=1e-12)
         assert v.host_data(w) is v.datas[w]
+
+
+def test_reset_of_some_worlds_leaves_the_others_flying():
+    v, ref = quad(nworld=2), quad(nworld=2)
+    cmd = np.array([[2.0, 0.0, 0.0], [0.0, -3.0, 0.5]])
+    for _ in range(10):
+        v.step(cmd, None)
+        ref.step(cmd, None)
+    v.reset(np.array([[0.0, 0.0, 0.0], [10.0, 20.0, 30.0]]), worlds=[1])
+    np.testing.assert_array_equal(v.position[1], [10.0, 20.0, 30.0])
+    np.testing.assert_array_equal(v.velocity[1], 0.0)
+    for _ in range(5):
+        v.step(cmd, None)
+        ref.step(cmd, None)
+    np.testing.assert_allclose(v.position[0], ref.position[0], atol=1e-12)

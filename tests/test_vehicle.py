@@ -128,3 +128,23 @@ def test_pose_is_mirrored_into_the_scene():
     v.sync(fresh)
     np.testing.assert_allclose(fresh[0].xpos[body], [10.1, 20.0, 30.0], atol=1e-12)
     np.testing.assert_allclose(fresh[0].qvel[:3], [1.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_reset_of_some_worlds_leaves_the_others_and_restarts_their_streams():
+    u = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    start = np.array([[50.0, 50.0, 20.0], [60.0, 60.0, 30.0]])
+    v, fresh = kin(nworld=2), kin(nworld=2)
+    v.reset(start, seeds=[3, 4])
+    for _ in range(300):                        # past one block of raw draws
+        v.step(u, None)
+    moved = v.position
+    v.reset(start, seeds=[3, 5], worlds=[1])
+    np.testing.assert_array_equal(v.position[0], moved[0])
+    np.testing.assert_array_equal(v.position[1], start[1])
+    fresh.reset(start, seeds=[9, 5])
+    for _ in range(5):
+        v.step(u, None)
+        fresh.step(u, None)
+        np.testing.assert_array_equal(v.last_disturbance[1], fresh.last_disturbance[1])
+    with pytest.raises(ValueError, match="worlds"):
+        v.reset(start, worlds=[2])

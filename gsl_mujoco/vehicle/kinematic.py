@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 
 from ..config import VehicleConfig
-from .quadrotor import DroneModel, check_batch
+from .quadrotor import DroneModel, check_batch, world_indices
 
 
 def project(positions: np.ndarray, cfg: VehicleConfig) -> np.ndarray:
@@ -26,18 +26,25 @@ class DisturbanceStream:
 
     BLOCK = 256
 
-    def __init__(self, seeds, d_max: float, mode: str):
-        self.rngs = [np.random.default_rng(int(s)) for s in seeds]
+    def __init__(self, nworld: int, d_max: float, mode: str):
         self.d_max, self.mode = d_max, mode
-        self._k = self.BLOCK
+        self.rngs = [np.random.default_rng(w) for w in range(nworld)]
+        self._raw = np.zeros((nworld, self.BLOCK, 4))
+        self._k = np.full(nworld, self.BLOCK)
+
+    def reseed(self, worlds, seeds) -> None:
+        """Restart the streams of `worlds` from `seeds` (one int each)."""
+        for w, s in zip(worlds, seeds):
+            self.rngs[w] = np.random.default_rng(int(s))
+            self._k[w] = self.BLOCK
 
     def __call__(self) -> np.ndarray:
         if self.mode == "none":
             return np.zeros((len(self.rngs), 3))
-        if self._k == self.BLOCK:
-            self._raw = np.stack([r.random((self.BLOCK, 4)) for r in self.rngs])
-            self._k = 0
-        u = self._raw[:, self._k]
+        for w in np.flatnonzero(self._k == self.BLOCK):
+            self._raw[w] = self.rngs[w].random((self.BLOCK, 4))
+            self._k[w] = 0
+        u = self._raw[np.arange(len(self.rngs)), self._k]
         self._k += 1
         z = 2.0 * u[:, 2] - 1.0                          # uniform direction on the unit sphere
         phi = 2.0 * np.pi * u[:, 1]
@@ -55,20 +62,26 @@ class KinematicVehicle:
         self._pos = np.zeros((nworld, 3))
         self._vel = np.zeros((nworld, 3))
         self.last_disturbance = np.zeros((nworld, 3))   # d_k of the last step [m/s]
+        self._disturbance = DisturbanceStream(nworld, cfg.d_max, cfg.disturbance)
         self._drone = DroneModel.from_model(model) if model is not None else None
         self.datas = [mujoco.MjData(model) for _ in range(nworld)] if model is not None else []
         self.reset(np.tile([cfg.domain[0] / 2, cfg.domain[1] / 2, cfg.z_min], (nworld, 1)))
 
-    def reset(self, positions, seeds=None) -> np.ndarray:
-        """Place the worlds at Pi_Omega(positions) at rest; seeds (W,) seed each d_k stream (default 0..W-1)."""
+    def reset(self, positions, seeds=None, worlds=None) -> np.ndarray:
+        """Place worlds at Pi_Omega(positions) at rest and restart their d_k streams from seeds.
+
+        positions (W,3) and seeds (W,) (default 0..W-1) cover all worlds; `worlds` (indices, default
+        all) says which are reset, the others keep their state.
+        """
+        idx = world_indices(worlds, self.nworld)
         pos = check_batch("positions", positions, self.nworld)
         seeds = np.arange(self.nworld) if seeds is None else np.asarray(seeds)
         if seeds.shape != (self.nworld,):
             raise ValueError(f"seeds has shape {seeds.shape}, expected ({self.nworld},)")
-        self._disturbance = DisturbanceStream(seeds, self.cfg.d_max, self.cfg.disturbance)
-        self._pos = project(pos, self.cfg)
-        self._vel = np.zeros((self.nworld, 3))
-        self.last_disturbance = np.zeros((self.nworld, 3))
+        self._disturbance.reseed(idx, seeds[idx])
+        self._pos[idx] = project(pos[idx], self.cfg)
+        self._vel[idx] = 0.0
+        self.last_disturbance[idx] = 0.0
         self.sync(self.datas)
         return self.position
 

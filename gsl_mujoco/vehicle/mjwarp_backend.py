@@ -15,7 +15,7 @@ import warp as wp
 
 from ..config import ConfigError, VehicleConfig
 from ..warp_util import init_warp, resolve_device
-from .quadrotor import DroneModel, check_batch, control_substeps
+from .quadrotor import DroneModel, check_batch, control_substeps, world_indices
 
 
 @wp.struct
@@ -175,21 +175,28 @@ class MjWarpQuadrotor:
         self._graphs: dict = {}
         self.reset(np.tile([cfg.domain[0] / 2, cfg.domain[1] / 2, cfg.z_min], (nworld, 1)))
 
-    def reset(self, positions, seeds=None) -> np.ndarray:
-        """Hover at rest, level, at `positions` (W,3); `seeds` unused (deterministic), as on the CPU."""
+    def reset(self, positions, seeds=None, worlds=None) -> np.ndarray:
+        """Hover at rest, level, at `positions` (W,3), for `worlds` (default all); `seeds` unused."""
         pos = check_batch("positions", positions, self.nworld)
+        idx = world_indices(worlds, self.nworld)
         dr, h = self.drone, self._host
         mujoco.mj_resetData(self.model, h)
         h.ctrl[dr.ctrl] = dr.hover_thrusts
         h.act[dr.act[dr.act >= 0]] = dr.hover_thrusts[dr.act >= 0]
-        qpos = np.tile(h.qpos, (self.nworld, 1))
-        qpos[:, dr.qpos:dr.qpos + 7] = np.concatenate([pos, np.tile([1.0, 0, 0, 0], (self.nworld, 1))], 1)
+        mask = np.zeros(self.nworld, dtype=bool)
+        mask[idx] = True
+        # copies: on 'cpu', numpy() is a view of the memory that reset_data overwrites
+        qpos, ctrl, act = (a.numpy().copy() for a in (self.d.qpos, self.d.ctrl, self.d.act))
+        qpos[idx], ctrl[idx], act[idx] = h.qpos, h.ctrl, h.act
+        qpos[idx, dr.qpos:dr.qpos + 7] = np.concatenate([pos[idx], np.tile([1.0, 0, 0, 0], (len(idx), 1))], 1)
+        integral = self._integral.numpy().copy()
+        integral[idx] = 0.0
         with wp.ScopedDevice(self.device):
-            self._mjw.reset_data(self.m, self.d)
-            self.d.qpos.assign(qpos.astype(np.float32))
-            self.d.ctrl.assign(np.tile(h.ctrl, (self.nworld, 1)).astype(np.float32))
-            self.d.act.assign(np.tile(h.act, (self.nworld, 1)).astype(np.float32))
-            self._integral.zero_()
+            self._mjw.reset_data(self.m, self.d, reset=wp.array(mask, dtype=bool))
+            self.d.qpos.assign(qpos)
+            self.d.ctrl.assign(ctrl)
+            self.d.act.assign(act)
+            self._integral.assign(integral)
             self._mjw.forward(self.m, self.d)
         return self._read()
 

@@ -27,6 +27,20 @@ def check_batch(name: str, value, nworld: int, width: int = 3) -> np.ndarray:
     return a
 
 
+def world_indices(worlds, nworld: int) -> np.ndarray:
+    """The world indices `worlds` (None: all) as a checked int array."""
+    if worlds is None:
+        return np.arange(nworld)
+    idx = np.atleast_1d(np.asarray(worlds))
+    if idx.dtype == bool:
+        if idx.shape != (nworld,):
+            raise ValueError(f"worlds mask has shape {idx.shape}, expected ({nworld},)")
+        return np.flatnonzero(idx)
+    if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer) or np.any((idx < 0) | (idx >= nworld)):
+        raise ValueError(f"worlds = {np.asarray(worlds).tolist()} must be indices in [0, {nworld - 1}]")
+    return idx
+
+
 def control_substeps(cfg: VehicleConfig, dt: float | None) -> int:
     """Physics steps in a control step of `dt` (default cfg.dt); dt must be a multiple of physics_dt."""
     dt = cfg.dt if dt is None else float(dt)
@@ -140,9 +154,6 @@ class CascadedController:
         self.tan_tilt = np.tan(np.radians(cfg.max_tilt_deg))
         self.integral = np.zeros((nworld, 3))   # K_i int e dt, the I term itself [m/s^2]
 
-    def reset(self) -> None:
-        self.integral[:] = 0.0
-
     def __call__(self, v_cmd, vel, quat, omega, dt) -> np.ndarray:
         """(W,3) command, (W,3) world velocity, (W,4) quaternion, (W,3) body rates -> (W,4) thrusts."""
         cfg, drone = self.cfg, self.drone
@@ -189,20 +200,23 @@ class QuadrotorVehicle:
         self.datas = [mujoco.MjData(model) for _ in range(nworld)]
         self.reset(np.tile([cfg.domain[0] / 2, cfg.domain[1] / 2, cfg.z_min], (nworld, 1)))
 
-    def reset(self, positions, seeds=None) -> np.ndarray:
+    def reset(self, positions, seeds=None, worlds=None) -> np.ndarray:
         """Hover at rest, level, at `positions` (W,3); motors spun up to the hover thrust.
 
+        `worlds` (indices, default all) says which worlds are reset; the others keep their state.
         The quadrotor is deterministic: `seeds` is accepted for the common interface and unused.
         """
         pos = check_batch("positions", positions, self.nworld)
+        idx = world_indices(worlds, self.nworld)
         dr = self.drone
-        for w, d in enumerate(self.datas):
+        for w in idx:
+            d = self.datas[w]
             mujoco.mj_resetData(self.model, d)
             d.qpos[dr.qpos:dr.qpos + 7] = (*pos[w], 1.0, 0.0, 0.0, 0.0)
             d.ctrl[dr.ctrl] = dr.hover_thrusts
             d.act[dr.act[dr.act >= 0]] = dr.hover_thrusts[dr.act >= 0]
             mujoco.mj_forward(self.model, d)
-        self.controller.reset()
+        self.controller.integral[idx] = 0.0
         return self.position
 
     def step(self, u_cmd, wind, dt: float | None = None) -> np.ndarray:
