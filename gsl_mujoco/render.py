@@ -176,7 +176,7 @@ def write_video(frames, path, fps: float = 10.0) -> None:
     if len(frames) == 0:
         raise ValueError("no frames to write")
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    with imageio.get_writer(str(path), format="FFMPEG", fps=fps, codec="libx264", quality=7,
+    with imageio.get_writer(str(path), format="FFMPEG", fps=fps, codec="libx264", quality=6,
                             pixelformat="yuv420p", macro_block_size=8) as writer:
         for f in frames:
             writer.append_data(np.asarray(f, np.uint8))
