@@ -22,6 +22,8 @@ def test_ids_are_registered_by_the_entry_point_and_idempotently():
     for env_id in ENV_IDS:
         spec = gymnasium.spec(env_id)
         assert spec.max_episode_steps == 3000
+    env = gymnasium.make("gsl_mujoco.envs:gsl_mujoco/GSL-Stage2-v0", plume_config=FAST_PLUME)
+    assert env.unwrapped.task.cfg.name == "stage2"
 
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))

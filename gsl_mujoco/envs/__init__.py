@@ -1,7 +1,13 @@
 """Gymnasium environments of gsl-mujoco: ``gsl_mujoco/GSL-Stage{1,2,3}-v0``.
 
-pyproject declares the entry point ``gymnasium.envs: gsl_mujoco = gsl_mujoco.envs:register_envs``,
-so ``gymnasium.make("gsl_mujoco/GSL-Stage1-v0")`` works after ``import gymnasium``.
+Importing this package registers them, so either works:
+
+    import gsl_mujoco.envs; gymnasium.make("gsl_mujoco/GSL-Stage1-v0")
+    gymnasium.make("gsl_mujoco.envs:gsl_mujoco/GSL-Stage1-v0")     # gymnasium imports the module
+
+pyproject also declares the entry point ``gymnasium.envs: gsl_mujoco = gsl_mujoco.envs:register_envs``,
+but gymnasium >= 1.0 no longer loads entry-point plugins, so a bare ``import gymnasium`` does not
+register the ids: import this package (or use the ``module:id`` form) first.
 """
 from __future__ import annotations
 
@@ -23,3 +29,6 @@ def register_envs() -> None:
             continue
         gymnasium.register(id=env_id, entry_point="gsl_mujoco.envs.gsl_env:GSLEnv",
                            max_episode_steps=STAGES[stage].episode_steps, kwargs={"stage": stage})
+
+
+register_envs()
