@@ -60,7 +60,7 @@ class Onboard:
     """The autonomy stack of `nworld` drones (one per world)."""
 
     def __init__(self, plume_cfg: PlumeConfig, nworld: int = 1, method: str = "sac",
-                 cfg: AutonomyConfig | None = None, seed: int = 0):
+                 cfg: AutonomyConfig | None = None, seeds=None):
         if method not in METHODS:
             raise ConfigError(f"method = {method!r} is not one of {list(METHODS)}")
         self.cfg = cfg = cfg or AutonomyConfig()
@@ -68,14 +68,13 @@ class Onboard:
         self.use_pf = method in ("emgr-pf-kl", "sac")
         self.use_rl = method == "sac"
         W = self.nworld
-        ss = np.random.SeedSequence(seed)
-        pf_seed, search_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
+        seeds = np.arange(W) if seeds is None else np.asarray(seeds, dtype=np.int64).reshape(W)
         self.mle = MLE(cfg.mle, plume_cfg, W, sensor_cfg=cfg.sensor)
-        self.pf = ParticleFilter(cfg.pf, plume_cfg, W, seed=pf_seed, sensor_cfg=cfg.sensor)
+        self.pf = ParticleFilter(cfg.pf, plume_cfg, W, seed=seeds, sensor_cfg=cfg.sensor)
         self.forward = self.mle.forward
         self.gramian = ObservabilityGramian(cfg.emgr, W)
         self.planner = EMGRPlanner(cfg.emgr, plume_cfg.domain, cfg.flight_band)
-        self.search = Phase0Search(cfg.search, W, plume_cfg.domain, cfg.flight_band, seed=search_seed)
+        self.search = Phase0Search(cfg.search, W, plume_cfg.domain, cfg.flight_band)
         self.supervisor = Supervisor(cfg.supervisor, W)
         self.rcbf = RCBF(cfg.rcbf, W)
         # per-world state of the stack
@@ -91,16 +90,18 @@ class Onboard:
         self.supervisor_info: dict = {}
 
     # --- episode bookkeeping ---
-    def reset(self, r0, worlds=None) -> None:
+    def reset(self, r0, worlds=None, seeds=None) -> None:
         """Start new episodes in the given worlds (index array; None: all) with the drones at r0
         (W, 3) [m] (full length; only the rows of `worlds` are used): every estimator, Gramian and
-        counter of those worlds is forgotten."""
+        counter of those worlds is forgotten. seeds (W,) (full length) re-seed the worlds' random
+        streams (search and particle filter); without them the streams continue."""
         idx = np.arange(self.nworld) if worlds is None else np.atleast_1d(np.asarray(worlds, dtype=int))
         if idx.size == 0:
             return
-        for block in (self.mle, self.pf, self.gramian, self.supervisor):
+        for block in (self.mle, self.gramian, self.supervisor):
             block.reset(idx)
-        self.search.reset(r0, idx)
+        self.pf.reset(idx, seeds=seeds)
+        self.search.reset(r0, idx, seeds=seeds)
         for a in (self.phase, self.phase1_steps, self.n_void, self.d_kl, self.w_fuse, self.w_act,
                   self.v_emgr, self.v_search):
             a[idx] = 0

@@ -36,7 +36,7 @@ class Mission:
 
     def __init__(self, stage: str | TaskConfig = "stage1", nplume: int = 1, drones_per_plume: int = 1,
                  method: str = "sac", vehicle: str | None = None, device: str = "cpu", seed: int = 0,
-                 autoreset: bool = True, plume_period: int | None = None,
+                 seeds=None, autoreset: bool = True, plume_period: int | None = None,
                  plume_cfg: PlumeConfig | None = None, autonomy_cfg: AutonomyConfig | None = None,
                  reward_cfg: RewardConfig | None = None, model=None):
         check_int("nplume", nplume, 1)
@@ -55,12 +55,23 @@ class Mission:
         check_int("plume_period", self.plume_period, 1)
         self.reward_cfg = reward_cfg or RewardConfig()
         self.autonomy_cfg = autonomy_cfg or AutonomyConfig(flight_band=tuple(task.flight_band), v_max=task.v_max)
-        self.seed = int(seed)
-        self.rng = np.random.default_rng(seed)
+        # Every random draw of a world comes from that world's own streams (plume world p: layouts and
+        # plume seeds; drone i: spawns, vehicle disturbance, sensor noise, PF and search), so worlds
+        # never leak into each other and a world's episode depends only on its own seed.
+        if seeds is None:
+            plume_seqs = np.random.SeedSequence(int(seed)).spawn(self.nplume)
+        else:
+            seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+            if seeds.shape != (self.nplume,):
+                raise ConfigError(f"seeds has {seeds.size} entries, expected one per plume world ({self.nplume})")
+            plume_seqs = [np.random.SeedSequence(int(s)) for s in seeds]
+        self.plume_rngs = [np.random.default_rng(q) for q in plume_seqs]
+        drone_seqs = [d for q in plume_seqs for d in q.spawn(self.dpp)]
+        self.drone_rngs = [np.random.default_rng(q) for q in drone_seqs]
         self.plume = PlumeWorld(self.plume_cfg, self.nplume, device)
-        self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=seed)
+        self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=self._draw_drone_seeds())
         self.vehicle = make_vehicle(task.vehicle_config(self.plume_cfg), W, model)
-        self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg, seed=seed)
+        self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg, seeds=self._draw_drone_seeds())
         self.obstacles = np.zeros((self.nplume, self.plume_cfg.max_obstacles, 4))
         self.counts = np.zeros(self.nplume, dtype=np.int64)
         self.steps = np.zeros(W, dtype=np.int64)        # control steps of the current episode
@@ -102,34 +113,38 @@ class Mission:
         self.steps[:] = 0
         self.done[:] = False
         self.outcome[:] = ""
-        spawns = np.stack([self._spawn(self.plume_of[i]) for i in range(self.nworld)])
-        self._start(np.arange(self.nworld), spawns)
+        idx = np.arange(self.nworld)
+        self._start(idx, np.stack([self._spawn(i) for i in idx]))
         return self.obs.copy()
 
+    def _draw_drone_seeds(self) -> np.ndarray:
+        return np.array([int(g.integers(0, 2**31 - 1)) for g in self.drone_rngs], dtype=np.int64)
+
     def _resample_plumes(self) -> None:
-        layouts = [sample_episode(self.rng, self.task, self.plume_cfg) for _ in range(self.nplume)]
+        layouts = [sample_episode(g, self.task, self.plume_cfg) for g in self.plume_rngs]
         self.obstacles[:] = 0.0
         for p, lay in enumerate(layouts):
             k = len(lay["obstacles"])
             self.obstacles[p, :k] = lay["obstacles"]
             self.counts[p] = k
-        seeds = self.rng.integers(0, 2**31 - 1, size=self.nplume)
+        seeds = np.array([int(g.integers(0, 2**31 - 1)) for g in self.plume_rngs])
         self.plume.reset(seeds, np.stack([lay["source"] for lay in layouts]), self.obstacles, self.counts)
         for _ in range(self.task.plume_warmup_steps):
             self.plume.step()
         self.plume_steps = 0
 
-    def _spawn(self, plume: int) -> np.ndarray:
-        return sample_spawn(self.rng, self.plume.source[plume], self.obstacles[plume, :self.counts[plume]],
+    def _spawn(self, drone: int) -> np.ndarray:
+        p = self.plume_of[drone]
+        return sample_spawn(self.drone_rngs[drone], self.plume.source[p], self.obstacles[p, :self.counts[p]],
                             self.task, self.plume_cfg)
 
     def _start(self, idx: np.ndarray, spawns: np.ndarray) -> None:
         """Begin episodes of drones idx at spawns: vehicle, autonomy, and the first observation."""
         r0 = self.vehicle.position.copy()
         r0[idx] = spawns
-        seeds = self.rng.integers(0, 2**31 - 1, size=self.nworld)
+        seeds = self._draw_drone_seeds()
         self.vehicle.reset(r0, seeds, worlds=idx)
-        self.onboard.reset(r0, idx)
+        self.onboard.reset(r0, idx, seeds)
         self.steps[idx] = 0
         r = self.vehicle.position
         y = self.sensor.measure(self.concentration_at_drones(r))
@@ -196,7 +211,7 @@ class Mission:
                 self._resample_plumes()
             idx = np.flatnonzero(ended)
             if idx.size:
-                self._start(idx, np.stack([self._spawn(self.plume_of[i]) for i in idx]))
+                self._start(idx, np.stack([self._spawn(i) for i in idx]))
         else:
             self.done |= ended
             self.outcome[ended] = outcome[ended]

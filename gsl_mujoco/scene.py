@@ -157,6 +157,16 @@ def sample_episode(rng: np.random.Generator, stage_cfg: TaskConfig, plume_cfg: P
             f"obstacle {i}", f"the source lies more than {clearance} m outside every sphere",
             stage_cfg.max_tries)
 
+    return {"source": source, "obstacles": obstacles, "spawn": sample_spawn(rng, source, obstacles, stage_cfg, plume_cfg)}
+
+
+def sample_spawn(rng: np.random.Generator, source, obstacles, stage_cfg: TaskConfig,
+                 plume_cfg: PlumeConfig) -> np.ndarray:
+    """A drone spawn (3,) for a given source and obstacles (K,4): more than spawn_source_distance
+    horizontally from the source and more than spawn_obstacle_clearance from every sphere (sim)."""
+    lx, ly, _ = (float(v) for v in plume_cfg.domain)
+    source = np.asarray(source, dtype=float)
+    obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 4)
     m = stage_cfg.spawn_margin
     s0, s1 = stage_cfg.spawn_height
     d_src, d_obs = stage_cfg.spawn_source_distance, stage_cfg.spawn_obstacle_clearance
@@ -166,8 +176,8 @@ def sample_episode(rng: np.random.Generator, stage_cfg: TaskConfig, plume_cfg: P
             return False
         return bool(np.all(np.linalg.norm(obstacles[:, :3] - p, axis=1) - obstacles[:, 3] > d_obs))
 
-    spawn = _rejection(
+    return _rejection(
         lambda: np.array([rng.uniform(m, lx - m), rng.uniform(m, ly - m), rng.uniform(s0, s1)]), spawn_ok,
         "drone spawn", f"more than {d_src} m horizontally from the source and more than {d_obs} m from "
         f"every obstacle surface", stage_cfg.max_tries)
-    return {"source": source, "obstacles": obstacles, "spawn": spawn}
+

@@ -5,9 +5,13 @@ Importing this package registers them, so either works:
     import gsl_mujoco.envs; gymnasium.make("gsl_mujoco/GSL-Stage1-v0")
     gymnasium.make("gsl_mujoco.envs:gsl_mujoco/GSL-Stage1-v0")     # gymnasium imports the module
 
-pyproject also declares the entry point ``gymnasium.envs: gsl_mujoco = gsl_mujoco.envs:register_envs``,
-but gymnasium >= 1.0 no longer loads entry-point plugins, so a bare ``import gymnasium`` does not
-register the ids: import this package (or use the ``module:id`` form) first.
+Gymnasium >= 1.0 loads no entry-point plugins, so a bare ``import gymnasium`` does not register the
+ids: import this package (or use the ``module:id`` form) first.
+
+Each id also has a vector entry point, the batched Mission (``envs/vector.py``)::
+
+    gymnasium.make_vec("gsl_mujoco/GSL-Stage1-v0", num_envs=16, vectorization_mode="vector_entry_point",
+                       drones_per_plume=8)
 """
 from __future__ import annotations
 
@@ -28,6 +32,7 @@ def register_envs() -> None:
         if env_id in gymnasium.registry:
             continue
         gymnasium.register(id=env_id, entry_point="gsl_mujoco.envs.gsl_env:GSLEnv",
+                           vector_entry_point="gsl_mujoco.envs.vector:GSLVectorEnv",
                            max_episode_steps=STAGES[stage].episode_steps, kwargs={"stage": stage})
 
 

@@ -18,13 +18,18 @@ from ..state import STATE_HIGH, STATE_LOW
 
 
 class GSLVectorEnv(VectorEnv):
-    """`num_plumes` plume worlds x `drones_per_plume` drones = num_envs sub-environments."""
+    """`num_plumes` plume worlds x `drones_per_plume` drones = num_envs sub-environments
+    (``num_envs``, as gymnasium.make_vec passes it, sets num_plumes = num_envs / drones_per_plume)."""
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, stage: str = "stage1", num_plumes: int = 1, drones_per_plume: int = 1,
                  vehicle: str = "kinematic", device: str = "cpu", method: str = "sac", seed: int = 0,
-                 plume_period: int | None = None, **mission_kwargs):
+                 plume_period: int | None = None, num_envs: int | None = None, **mission_kwargs):
+        if num_envs is not None:
+            if num_envs % drones_per_plume:
+                raise ValueError(f"num_envs = {num_envs} is not a multiple of drones_per_plume = {drones_per_plume}")
+            num_plumes = num_envs // drones_per_plume
         self._kwargs = dict(stage=stage, nplume=num_plumes, drones_per_plume=drones_per_plume,
                             vehicle=vehicle, device=device, method=method, autoreset=True,
                             plume_period=plume_period, **mission_kwargs)
