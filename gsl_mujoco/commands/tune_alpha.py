@@ -56,6 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spinup", type=float, default=60.0, help="plume spin-up before the survey [s]")
     parser.add_argument("--eval-every", type=int, default=10, help="MLE estimate every this many steps")
     parser.add_argument("--max-steps", type=int, default=None, help="cut the survey short (smoke tests)")
+    parser.add_argument("--save-record", type=Path, default=None,
+                        help="also store the recorded flights (positions, readings, winds, sources) as .npz")
 
 
 def survey_path(source: np.ndarray, direction: float, plume_cfg) -> np.ndarray:
@@ -158,6 +160,8 @@ def run(args) -> int:
     grid = parse_grid(args.grid)
     plume_cfg, sensor_cfg = PlumeConfig(), SensorConfig()
     rec = record(args, plume_cfg, sensor_cfg)
+    if args.save_record is not None:
+        np.savez_compressed(args.save_record, **{k: rec[k] for k in ("r", "y", "wind", "source", "direction")})
     mean_err, median_err, valid_frac = [], [], []
     for alpha in tqdm(grid, desc="alpha", file=sys.stderr):
         err = replay(alpha, rec, plume_cfg, sensor_cfg, args.eval_every)
