@@ -98,13 +98,13 @@ def test_weight_entropy_decreases_without_resampling():
 
 def test_systematic_resampling_counts():
     w = np.array([[0.5, 0.25, 0.25, 0.0], [0.0, 0.0, 1.0, 0.0]])
-    idx = systematic_resample(w, np.random.default_rng(0))
+    idx = systematic_resample(w, np.random.default_rng(0).random(2))
     np.testing.assert_array_equal(np.bincount(idx[0], minlength=4), [2, 1, 1, 0])
     np.testing.assert_array_equal(idx[1], [2, 2, 2, 2])
     rng = np.random.default_rng(1)
     w = rng.random((3, 1000))
     w /= w.sum(1, keepdims=True)
-    counts = np.stack([np.bincount(i, minlength=1000) for i in systematic_resample(w, rng)])
+    counts = np.stack([np.bincount(i, minlength=1000) for i in systematic_resample(w, rng.random(3))])
     assert np.all(np.abs(counts - 1000 * w) < 1.0 + 1e-9)   # each count is floor or ceil of N w
 
 
@@ -119,3 +119,14 @@ def test_reset_and_config_checks():
         ParticleFilterConfig(ess_threshold=1.5)
     with pytest.raises(ConfigError, match="particles"):
         ParticleFilterConfig(particles=1)
+
+
+def test_worlds_draw_from_their_own_streams():
+    """A world's particles depend only on its own seed, not on what other worlds do."""
+    cfg = ParticleFilterConfig(particles=200)
+    a = ParticleFilter(cfg, PLUME, nworld=2, seed=[7, 8])
+    b = ParticleFilter(cfg, PLUME, nworld=2, seed=[7, 9])
+    np.testing.assert_array_equal(a.particles[0], b.particles[0])
+    assert not np.array_equal(a.particles[1], b.particles[1])
+    b.reset([1], seeds=[0, 11])                     # re-seeding world 1 leaves world 0 alone
+    np.testing.assert_array_equal(a.particles[0], b.particles[0])

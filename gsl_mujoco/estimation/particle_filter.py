@@ -17,34 +17,37 @@ from .forward import ForwardModel, check_bounds, source_bounds
 __all__ = ["ParticleFilter", "systematic_resample"]
 
 
-def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Indices (W,Np) drawn by systematic resampling of each row of weights (W,Np) (rows sum to 1).
+def systematic_resample(weights: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Indices (W,Np) drawn by systematic resampling of each row of weights (W,Np) (rows sum to 1),
+    with one uniform offset in [0, 1) per world, `offsets` (W,).
 
-    One uniform offset per world; all worlds are searched at once by shifting row w of the
-    cumulative sums to [w, w + 1].
+    All worlds are searched at once by shifting row w of the cumulative sums to [w, w + 1].
     """
     W, n = weights.shape
     cum = np.cumsum(weights, axis=1)
     cum /= cum[:, -1:]
     cum[:, -1] = 1.0                                                  # guard against round-off
-    u = (rng.random((W, 1)) + np.arange(n)[None, :]) / n              # (W,Np) in [0,1)
+    u = (np.asarray(offsets, dtype=float).reshape(W, 1) + np.arange(n)[None, :]) / n   # (W,Np) in [0,1)
     offset = np.arange(W)[:, None]
     flat = np.searchsorted((cum + offset).ravel(), (u + offset).ravel(), side="right")
     return np.minimum(flat.reshape(W, n) - offset * n, n - 1)
 
 
 class ParticleFilter:
-    """Weighted particle ensemble {theta_i, w_i} per world over the box `bounds`."""
+    """Weighted particle ensemble {theta_i, w_i} per world over the box `bounds`.
+
+    Each world draws from its own random stream (`seed`: one int, split per world, or one per
+    world), so what happens in one world never changes another's draws."""
 
     def __init__(self, cfg: ParticleFilterConfig, plume_cfg: PlumeConfig, nworld: int = 1, bounds=None,
-                 seed: int = 0, sensor_cfg: SensorConfig | None = None,
+                 seed=0, sensor_cfg: SensorConfig | None = None,
                  forward_cfg: ForwardConfig = ForwardConfig()):
         check_int("nworld", nworld, 1)
         self.cfg, self.nworld = cfg, int(nworld)
         self.sensor_cfg = sensor_cfg or SensorConfig()
         self.bounds = check_bounds(source_bounds(plume_cfg) if bounds is None else bounds)
         self.forward = ForwardModel(plume_cfg, forward_cfg)
-        self.rng = np.random.default_rng(seed)
+        self.rngs = self._streams(seed)
         W, n = self.nworld, cfg.particles
         self.particles = np.zeros((W, n, 3))
         self.weights = np.full((W, n), 1.0 / n)
@@ -83,11 +86,25 @@ class ParticleFilter:
         return 1.0 / np.sum(self.weights ** 2, axis=1)
 
     # --- updates ---
-    def reset(self, worlds=None) -> None:
-        """Uniform prior over the bounds for the given worlds (all if None)."""
+    def _streams(self, seed) -> list:
+        seeds = np.asarray(seed, dtype=np.int64).reshape(-1)
+        if seeds.size == 1:
+            return [np.random.default_rng(q) for q in np.random.SeedSequence(int(seeds[0])).spawn(self.nworld)]
+        if seeds.size != self.nworld:
+            raise ConfigError(f"seed has {seeds.size} entries; give one int or one per world ({self.nworld})")
+        return [np.random.default_rng(int(s)) for s in seeds]
+
+    def reset(self, worlds=None, seeds=None) -> None:
+        """Uniform prior over the bounds for the given worlds (all if None); seeds (W,) (full
+        length, optional) restart those worlds' random streams."""
         idx = np.arange(self.nworld) if worlds is None else np.atleast_1d(np.asarray(worlds))
+        if seeds is not None:
+            fresh = self._streams(seeds)
+            for w in idx:
+                self.rngs[w] = fresh[w]
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
-        self.particles[idx] = self.rng.uniform(lo, hi, size=(idx.size, self.cfg.particles, 3))
+        for w in idx:
+            self.particles[w] = self.rngs[w].uniform(lo, hi, size=(self.cfg.particles, 3))
         self.weights[idx] = 1.0 / self.cfg.particles
         self.resampled[idx] = False
 
@@ -135,9 +152,9 @@ class ParticleFilter:
         spread = np.sqrt(np.einsum("wn,wnc->wc", self.weights[idx],
                                    (self.particles[idx] - est[:, None, :]) ** 2))           # (n,3)
         std = np.maximum(self.cfg.jitter_min, self.cfg.jitter_scale * spread)
-        pick = systematic_resample(self.weights[idx], self.rng)
+        pick = systematic_resample(self.weights[idx], np.array([self.rngs[w].random() for w in idx]))
         new = np.take_along_axis(self.particles[idx], pick[:, :, None], axis=1)
-        new += self.rng.normal(size=new.shape) * std[:, None, :]
+        new += np.stack([self.rngs[w].normal(size=new.shape[1:]) for w in idx]) * std[:, None, :]
         self.particles[idx] = np.clip(new, self.bounds[:, 0], self.bounds[:, 1])
         self.weights[idx] = 1.0 / self.cfg.particles
         self.resampled[idx] = True
