@@ -77,6 +77,21 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
     assert np.array_equal(serial, wf.pressure.numpy())
 
 
+def test_gpu_launch_layout_gives_the_cpu_result():
+    """The GPU layout (one cell per thread, one launch per SOR colour), run on the CPU, gives
+    bit-identical fields to the CPU layout (columns per thread, serial SOR)."""
+    fields = []
+    for gpu_layout in (False, True):
+        wf = make(nworld=2, viscosity=5.0)
+        if gpu_layout:
+            wf._per, wf._dim, wf._serial_sor = 1, wf.shape, False
+        wf.reset([3, 4], np.repeat(SPHERES, 2, axis=0), [2, 2])
+        for _ in range(3):
+            wf.step()
+        fields.append((wf.velocity.numpy(), wf.pressure.numpy()))
+    assert np.array_equal(fields[0][0], fields[1][0]) and np.array_equal(fields[0][1], fields[1][1])
+
+
 def test_no_mean_flow_into_obstacles():
     """Zero velocity in obstacle cells; the mean normal velocity on the fluid cells next to the
     sphere is ~0 relative to the free stream, while without projection flow piles into it."""

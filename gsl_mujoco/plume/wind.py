@@ -92,6 +92,7 @@ class WindField:
         # cells per thread along z: a whole column on the CPU (amortises per-thread cost), one on a GPU
         cpu = self.device == "cpu"
         self._per = nz if cpu else 1
+        self._serial_sor = cpu                        # whole SOR solve in one thread per world
         self._dim = (W, nx, ny, nz // self._per)
         self._sor_dim = (W, nx, ny, (nz + 1) // 2)    # GPU: one thread per cell of one colour
         # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
@@ -240,7 +241,7 @@ class WindField:
         cfg = self.cfg
         wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
                   outputs=[self._rhs], device=self.device)
-        if self.device == "cpu":                      # Warp runs CPU threads serially anyway
+        if self._serial_sor:                          # Warp runs CPU threads serially anyway
             wp.launch(K.sor_solve_serial, dim=self.nworld, inputs=[self.pressure, self._rhs, self._wxy, self._wz,
                                                                    cfg.sor_omega, cfg.sor_iterations],
                       device=self.device)
