@@ -55,23 +55,11 @@ class Mission:
         check_int("plume_period", self.plume_period, 1)
         self.reward_cfg = reward_cfg or RewardConfig()
         self.autonomy_cfg = autonomy_cfg or AutonomyConfig(flight_band=tuple(task.flight_band), v_max=task.v_max)
-        # Every random draw of a world comes from that world's own streams (plume world p: layouts and
-        # plume seeds; drone i: spawns, vehicle disturbance, sensor noise, PF and search), so worlds
-        # never leak into each other and a world's episode depends only on its own seed.
-        if seeds is None:
-            plume_seqs = np.random.SeedSequence(int(seed)).spawn(self.nplume)
-        else:
-            seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
-            if seeds.shape != (self.nplume,):
-                raise ConfigError(f"seeds has {seeds.size} entries, expected one per plume world ({self.nplume})")
-            plume_seqs = [np.random.SeedSequence(int(s)) for s in seeds]
-        self.plume_rngs = [np.random.default_rng(q) for q in plume_seqs]
-        drone_seqs = [d for q in plume_seqs for d in q.spawn(self.dpp)]
-        self.drone_rngs = [np.random.default_rng(q) for q in drone_seqs]
         self.plume = PlumeWorld(self.plume_cfg, self.nplume, device)
-        self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=self._draw_drone_seeds())
+        self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=0)
         self.vehicle = make_vehicle(task.vehicle_config(self.plume_cfg), W, model)
-        self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg, seeds=self._draw_drone_seeds())
+        self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg)
+        self.reseed(seed, seeds)
         self.obstacles = np.zeros((self.nplume, self.plume_cfg.max_obstacles, 4))
         self.counts = np.zeros(self.nplume, dtype=np.int64)
         self.steps = np.zeros(W, dtype=np.int64)        # control steps of the current episode
@@ -116,6 +104,25 @@ class Mission:
         idx = np.arange(self.nworld)
         self._start(idx, np.stack([self._spawn(i) for i in idx]))
         return self.obs.copy()
+
+    def reseed(self, seed: int = 0, seeds=None) -> None:
+        """Restart every random stream; the next reset() follows from `seed` (or one seed per plume world).
+
+        Every random draw of a world comes from that world's own streams (plume world p: layouts and
+        plume seeds; drone i: spawns, vehicle disturbance, sensor noise, PF and search), so worlds
+        never leak into each other and a world's episodes depend only on its own seed.
+        """
+        if seeds is None:
+            plume_seqs = np.random.SeedSequence(int(seed)).spawn(self.nplume)
+        else:
+            seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+            if seeds.shape != (self.nplume,):
+                raise ConfigError(f"seeds has {seeds.size} entries, expected one per plume world ({self.nplume})")
+            plume_seqs = [np.random.SeedSequence(int(s)) for s in seeds]
+        self.plume_rngs = [np.random.default_rng(q) for q in plume_seqs]
+        drone_seqs = [d for q in plume_seqs for d in q.spawn(self.dpp)]
+        self.drone_rngs = [np.random.default_rng(q) for q in drone_seqs]
+        self.sensor.reset(self._draw_drone_seeds())
 
     def _draw_drone_seeds(self) -> np.ndarray:
         return np.array([int(g.integers(0, 2**31 - 1)) for g in self.drone_rngs], dtype=np.int64)

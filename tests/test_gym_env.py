@@ -38,12 +38,13 @@ def test_spaces_and_metadata():
     assert env.metadata["render_modes"] == ["rgb_array"] and "human" not in env.metadata["render_modes"]
     assert env.action_space.shape == (3,) and env.action_space.dtype == np.float32
     assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
-    assert env.observation_space.shape == (8,) and env.observation_space.dtype == np.float32
+    assert env.observation_space.shape == (15,) and env.observation_space.dtype == np.float32
     obs, info = env.reset(seed=0)
     assert obs.dtype == np.float32 and env.observation_space.contains(obs)
-    np.testing.assert_allclose(obs[:3], env.task.context.position[0] / (256.0, 128.0, 128.0), rtol=1e-6)
+    r = env.task.mission.vehicle.position[0]
+    np.testing.assert_allclose(obs[:3], r / (256.0, 128.0, 128.0), rtol=1e-6)
     assert set(info) >= {"outcome", "distance_to_source"} and info["outcome"] is None
-    assert info["distance_to_source"] == pytest.approx(np.linalg.norm(env.task.context.position[0] - env.task.context.source[0]))
+    assert info["distance_to_source"] == pytest.approx(np.linalg.norm(r - env.task.context.source))
     with pytest.raises(ValueError, match="render_mode"):
         GSLEnv("stage1", render_mode="human", plume_config=FAST_PLUME)
 
@@ -67,15 +68,10 @@ def test_truncation_and_termination_match_the_dm_env():
     assert flags == [(False, False), (False, False), (False, True)]
     assert env.task.outcome == "timeout"
 
-    def at_source(action, ctx):
-        d = ctx.source[0] - ctx.position[0]
-        return (8.0 * d / np.linalg.norm(d))[None]
-
-    env = GSLEnv("stage1", plume_config=FAST_PLUME, command_fn=at_source)
+    env = GSLEnv("stage1", plume_config=FAST_PLUME)
     env.reset(seed=0)
-    for _ in range(600):
-        _, reward, terminated, truncated, info = env.step(np.zeros(3, np.float32))
-        if terminated or truncated:
-            break
+    source = env.task.context.source
+    env.task.mission.vehicle.reset((source + [0.0, 0.0, 2.0])[None], np.zeros(1, np.int64))
+    _, reward, terminated, truncated, info = env.step(np.zeros(3, np.float32))
     assert terminated and not truncated and info["outcome"] == "success"
     assert info["distance_to_source"] < 5.0

@@ -43,7 +43,7 @@ def test_plume_is_drawn_in_a_region(env):
     # straight down, image right = +x, image up = +y), falls inside the changed region's box.
     model = env.physics.model.ptr
     cam = model.camera("top")
-    src = env.task.context.source[0]
+    src = env.task.context.source
     f = (H / 2) / np.tan(np.radians(model.cam_fovy[cam.id]) / 2)     # focal length [px]
     depth = cam.pos[2] - src[2]
     col = W / 2 + f * (src[0] - cam.pos[0]) / depth
@@ -59,10 +59,9 @@ def test_path_and_estimate_are_drawn(env):
         a = render_frame(env, cam, W, H, plume=False)
         b = render_frame(env, cam, W, H, plume=False, path=False)
         assert np.any(a != b), f"the path is not drawn on the {cam} camera"
-    env.task.context.estimate = env.task.context.source + np.array([[20.0, 10.0, 0.0]])
     blue = lambda f: ((f[..., 2] > 150) & (f[..., 0] < 100) & (f[..., 1] < 160)).sum()  # noqa: E731
     before = render_frame(env, "top", 4 * W, 4 * H, plume=False, path=False)
-    env.step(np.zeros(3, np.float32))                 # the task moves the marker in after_step
+    env.task.show_estimate(env.physics, env.task.context.source + np.array([20.0, 10.0, 0.0]))
     after = render_frame(env, "top", 4 * W, 4 * H, plume=False, path=False)
     assert blue(after) > blue(before) + 3
 

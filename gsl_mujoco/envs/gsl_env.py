@@ -1,8 +1,8 @@
 """Gymnasium view of the dm_control `gsl` tasks: the same Task, the same episodes, the same ends.
 
-The observation is the task's observation dict flattened in its order (BASE_OBSERVATIONS first):
-    [0:3] position_normalised  [3:6] wind_normalised  [6] concentration_compressed  [7] detection
-then the entries of the task's extra_observation_spec, each raveled. The action is a in [-1, 1]^3.
+The observation is the 15-D state of Eq. (state), the task's observation dict flattened in its
+order (gsl_mujoco.state.STATE_NAMES): position (3), wind (3), concentration, detection, EMGR hint (3),
+KL alarm, PF entropy, void steps, inverse trace. The action is a in [-1, 1]^3.
 terminated = the dm_env step is LAST with discount 0 (success, collision); truncated = LAST with
 discount 1 (the time limit). info: outcome, distance_to_source (privileged, for logging only),
 step, and the reward's terms.

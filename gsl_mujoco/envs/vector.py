@@ -30,10 +30,9 @@ class GSLVectorEnv(VectorEnv):
             if num_envs % drones_per_plume:
                 raise ValueError(f"num_envs = {num_envs} is not a multiple of drones_per_plume = {drones_per_plume}")
             num_plumes = num_envs // drones_per_plume
-        self._kwargs = dict(stage=stage, nplume=num_plumes, drones_per_plume=drones_per_plume,
-                            vehicle=vehicle, device=device, method=method, autoreset=True,
-                            plume_period=plume_period, **mission_kwargs)
-        self.mission = Mission(seed=seed, **self._kwargs)
+        self.mission = Mission(stage, nplume=num_plumes, drones_per_plume=drones_per_plume, vehicle=vehicle,
+                               device=device, method=method, seed=seed, autoreset=True,
+                               plume_period=plume_period, **mission_kwargs)
         self.num_envs = self.mission.nworld
         self.single_observation_space = gym.spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
@@ -42,7 +41,7 @@ class GSLVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
-            self.mission = Mission(seed=int(seed), **self._kwargs)
+            self.mission.reseed(int(seed))
             self.action_space.seed(int(seed))
         obs = self.mission.reset()
         return obs, {}

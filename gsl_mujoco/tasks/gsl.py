@@ -1,25 +1,26 @@
-"""The `gsl` domain of the dm_control suite: find a gas source with a drone (paper IV-A, IV-F, V-A).
+"""The `gsl` domain of the dm_control suite: find a gas source with a drone (paper IV, V-A).
 
-One control step of 0.1 s (Task.before_step -> Physics.step -> Task.after_step):
-  1. the action a in [-1, 1]^3 becomes a velocity command through `command_fn(action, context)`,
-     by default u = v_max a (paper IV-A-2); the onboard autonomy and the safety layer plug in here;
-  2. the vehicle flies the command in the plume's wind at the drone (kinematic Eq. (dynamics), or
-     the MuJoCo quadrotor, whose MjData is this Physics' data);
-  3. the plume world advances one control step, the sensor measures at the new position
-     (Eq. observation_model), and the episode's outcome is decided.
+The task is the paper's MDP for one drone: a thin dm_control view of the batched
+``gsl_mujoco.mission.Mission`` with one plume world, so the suite, the gymnasium env and the
+batched rollout share every rule. One control step of 0.1 s:
+  1. the action a in [-1, 1]^3 gives v_RL = v_max a; the onboard autonomy blends it with the EMGR
+     planner (Eq. blend; Phase 0 flies the search instead) and the RCBF makes it safe (Eq. rcbf_qp);
+  2. the vehicle flies u_safe in the plume's wind (kinematic Eq. (dynamics), or the MuJoCo
+     quadrotor, whose MjData is this Physics' data); the plume advances one control step;
+  3. the sensor measures (Eq. observation_model), the estimators and planner update, and the 15-D
+     state of Eq. (state) is the observation, split into named groups (OBSERVATIONS).
 
 Episodes end (paper IV-F) on success ||r - theta|| < d_conv (terminal, discount 0), on a collision
 with an obstacle or the ground (terminal, discount 0; the authors' simulator wrongly reported it as
-a truncation), or at the time limit of T_s + T_max control steps (truncation, discount 1).
-`task.outcome` is 'success' | 'collision' | 'timeout' | None.
+a truncation), or when the search budget T_s (no detection) or the tracking budget T_max runs out
+(truncation, discount 1). `task.outcome` is 'success' | 'collision' | 'timeout' | None.
+`task_kwargs["method"]` selects the onboard configuration: 'sac' (default), 'emgr', 'emgr-pf-kl'.
 """
 from __future__ import annotations
 
 import collections
 import dataclasses
-import math
 import os
-from typing import Callable
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # no display on servers: offscreen through EGL
 
@@ -33,20 +34,20 @@ from dm_control.suite import base
 from dm_control.utils import containers
 from dm_env import specs
 
-from .. import rewards, scene, sensing
-from ..config import (ConfigError, PlumeConfig, RewardConfig, SensorConfig, TaskConfig, stage_config)
-from ..plume.world import PlumeWorld
-from ..vehicle import make_vehicle
+from .. import scene
+from ..autonomy import AutonomyConfig
+from ..config import ConfigError, PlumeConfig, RewardConfig, stage_config
+from ..mission import Mission
+from ..state import STATE_HIGH, STATE_LOW
 
-__all__ = ["SUITE", "Physics", "GSLTask", "Environment", "StepContext", "velocity_command", "make",
-           "BASE_OBSERVATIONS", "OUTCOMES"]
+__all__ = ["SUITE", "Physics", "GSLTask", "Environment", "make", "OBSERVATIONS", "OUTCOMES"]
 
 SUITE = containers.TaggedTasks()
 OUTCOMES = ("success", "collision", "timeout")
-# The raw perception of Eq. (state), in this order (all in [0, 1]).
-BASE_OBSERVATIONS = collections.OrderedDict(
-    [("position_normalised", 3), ("wind_normalised", 3), ("concentration_compressed", 1), ("detection", 1)])
-
+# Eq. (state) in its order, as named groups: the raw perception (first four), then the autonomy's.
+OBSERVATIONS = collections.OrderedDict(
+    [("position_normalised", 3), ("wind_normalised", 3), ("concentration_compressed", 1), ("detection", 1),
+     ("emgr_hint", 3), ("kl_alarm", 1), ("pf_entropy", 1), ("void_steps", 1), ("inverse_trace", 1)])
 
 class Physics(dm_mujoco.Physics):
     """The scene with the drone. The vehicle integrates each control step in `GSLTask.before_step`
@@ -84,221 +85,122 @@ class Physics(dm_mujoco.Physics):
         return np.column_stack([self.model.geom_pos[on], self.model.geom_size[on, 0]])
 
 
-def velocity_command(action: np.ndarray, context: "StepContext") -> np.ndarray:
-    """The default command_fn: v^RL = v_max a (paper IV-A-2), (W, 3) -> (W, 3) [m/s]."""
-    return context.cfg.v_max * action
-
-
 @dataclasses.dataclass
-class StepContext:
-    """What the hooks (command_fn, extra_observation_fn) and the renderer see; arrays have a world
-    axis W = 1. `source` is privileged (rewards, rendering): it must never enter an observation.
-    The onboard autonomy may set `estimate` (W, 3), `delta_w1` (W,) and the safety layer
-    `u_safety` (W, 3); they feed the marker and the reward."""
+class EpisodeTrace:
+    """What the renderer and the logs see of the current episode (world 0). `source` is privileged."""
 
-    cfg: TaskConfig
-    plume_cfg: PlumeConfig
-    sensor_cfg: SensorConfig
-    plume: PlumeWorld
-    vehicle: object
-    step: int = 0                      # control steps since the episode began
-    seed: int = 0                      # the episode's seed
-    source: np.ndarray = None          # (W, 3) true source theta [m] (privileged)
-    obstacles: np.ndarray = None       # (W, K, 4) spheres (cx, cy, cz, r) [m]
-    counts: np.ndarray = None          # (W,) obstacles per world
-    position: np.ndarray = None        # (W, 3) drone position [m]
-    velocity: np.ndarray = None        # (W, 3) drone velocity [m/s]
-    wind: np.ndarray = None            # (W, 3) wind at the drone [m/s]
-    y: np.ndarray = None               # (W,) sensor reading [kg/m^3], Eq. (observation_model)
-    signal: np.ndarray = None          # (W,) c^sig = [y - b]^+
-    detected: np.ndarray = None        # (W,) bool c^det
-    compressed: np.ndarray = None      # (W,) c~ of Eq. (state)
-    action: np.ndarray = None          # (W, 3) last action
-    u_cmd: np.ndarray = None           # (W, 3) last velocity command [m/s]
-    estimate: np.ndarray | None = None  # (W, 3) estimated source, set by the autonomy
-    delta_w1: np.ndarray = None        # (W,) posterior shift of Eq. (r_emd), set by the autonomy
-    u_safety: np.ndarray = None        # (W, 3) barrier correction u_S, set by the safety layer
-    reward_terms: dict = None          # the terms of the last reward (logging)
-    path: list = dataclasses.field(default_factory=list)  # drone positions (3,) of this episode
+    step: int = 0
+    seed: int = 0
+    source: np.ndarray = None                  # (3,) true source theta [m]
+    estimate: np.ndarray | None = None         # (3,) fused estimate theta_hat once tracking [m]
+    reward_terms: dict = None
+    info: dict = None                          # the Mission's last info, world 0
+    path: list = dataclasses.field(default_factory=list)
 
 
 class GSLTask(base.Task):
-    """Gas source localisation in one plume world (W = 1); see the module docstring."""
+    """Gas source localisation with one drone in one plume world; see the module docstring."""
 
-    def __init__(self, cfg: TaskConfig, vehicle, plume_cfg: PlumeConfig | None = None,
-                 sensor_cfg: SensorConfig | None = None, reward_cfg: RewardConfig | None = None,
-                 random=None, device: str = "cpu", command_fn: Callable | None = None,
-                 extra_observation_fn: Callable | None = None, extra_observation_spec: dict | None = None):
+    def __init__(self, mission: Mission, random=None):
         super().__init__(random=random)
-        self.cfg = cfg
-        self.plume_cfg = cfg.plume_config(plume_cfg)
-        cfg.check_domain(self.plume_cfg)
-        self.sensor_cfg = sensor_cfg or SensorConfig()
-        self.reward_cfg = reward_cfg or RewardConfig()
-        self.vehicle = vehicle
-        self.command_fn = command_fn or velocity_command
-        if (extra_observation_fn is None) != (extra_observation_spec is None):
-            raise ConfigError("extra_observation_fn and extra_observation_spec must be given together "
-                              "(the spec: an OrderedDict name -> dm_env.specs.Array)")
-        clash = set(extra_observation_spec or {}) & set(BASE_OBSERVATIONS)
-        if clash:
-            raise ConfigError(f"extra_observation_spec redefines {sorted(clash)}; "
-                              f"base observations: {list(BASE_OBSERVATIONS)}")
-        self.extra_observation_fn = extra_observation_fn
-        self.extra_observation_spec = collections.OrderedDict(extra_observation_spec or {})
-        self.plume = PlumeWorld(self.plume_cfg, 1, device)
-        self.sensor = sensing.Sensor(self.sensor_cfg, 1, seed=0)
-        self.step_limit = math.inf   # set by Environment: the time limit in control steps
+        if mission.nworld != 1 or mission.autoreset:
+            raise ConfigError(f"GSLTask needs a Mission with one drone and autoreset=False, got "
+                              f"nworld = {mission.nworld}, autoreset = {mission.autoreset}")
+        self.mission = mission
+        self.cfg = mission.task
+        self.plume_cfg = mission.plume_cfg
+        self.sensor_cfg = mission.autonomy_cfg.sensor
+        self.context = EpisodeTrace()
         self.outcome = None
-        self.episode = None
-        self.context = StepContext(cfg=cfg, plume_cfg=self.plume_cfg, sensor_cfg=self.sensor_cfg,
-                                   plume=self.plume, vehicle=vehicle)
-        self._clear_measurement()
+        self._obs = np.zeros(15, np.float32)
+        self._reward, self._terminated, self._truncated = 0.0, False, False
+
+    @property
+    def plume(self):
+        return self.mission.plume
 
     def seed(self, seed: int | None) -> None:
         """Restart the task's random stream: the next episodes follow from `seed`."""
         self._random = np.random.RandomState(seed)
-
-    def _clear_measurement(self) -> None:
-        c = self.context
-        c.position = c.velocity = c.wind = np.zeros((1, 3))
-        c.y = c.signal = c.compressed = np.zeros(1)
-        c.detected = np.zeros(1, dtype=bool)
 
     # --- dm_control Task interface ---
     def action_spec(self, physics):
         return specs.BoundedArray((3,), np.float64, -1.0, 1.0, name="velocity_action")
 
     def observation_spec(self, physics):
-        spec = collections.OrderedDict(
-            (k, specs.BoundedArray((n,), np.float64, 0.0, 1.0, name=k)) for k, n in BASE_OBSERVATIONS.items())
-        spec.update(self.extra_observation_spec)
+        spec, i = collections.OrderedDict(), 0
+        for name, n in OBSERVATIONS.items():
+            spec[name] = specs.BoundedArray((n,), np.float64, STATE_LOW[i:i + n].astype(np.float64),
+                                            STATE_HIGH[i:i + n].astype(np.float64), name=name)
+            i += n
         return spec
 
     def initialize_episode(self, physics):
-        """Sample the layout from the task's random state; reset plume, sensor, vehicle and markers."""
+        """Draw the episode's seed from the task's random state; the Mission samples the layout."""
         seed = int(self.random.randint(0, 2**31 - 1))
-        # Independent streams for the layout, the plume, the sensor and the vehicle (31-bit: Warp seeds are int32).
-        s_scene, s_plume, s_sensor, s_vehicle = (int(s) & 0x7FFFFFFF for s in np.random.SeedSequence(seed).generate_state(4))
-        ep = scene.sample_episode(np.random.default_rng(s_scene), self.cfg, self.plume_cfg)
-        self.episode = ep
-        k = len(ep["obstacles"])
-        c = self.context
-        c.seed, c.step, c.estimate, c.reward_terms = seed, 0, None, None
-        c.source = ep["source"][None].copy()
-        c.obstacles = ep["obstacles"][None].copy()
-        c.counts = np.array([k], dtype=np.int32)
-        c.delta_w1, c.u_safety = np.zeros(1), np.zeros((1, 3))
-        c.action, c.u_cmd = np.zeros((1, 3)), np.zeros((1, 3))
-        self.plume.reset(np.array([s_plume]), c.source, c.obstacles, c.counts)
-        self.sensor.reset(s_sensor)
-        scene.place_obstacles(physics.model.ptr, ep["obstacles"])
-        scene.place_marker(physics.model.ptr, "source", ep["source"])
+        self.mission.reseed(seed)
+        self._obs = self.mission.reset()[0]
+        obstacles = self.mission.obstacles[0, :self.mission.counts[0]]
+        scene.place_obstacles(physics.model.ptr, obstacles)
+        scene.place_marker(physics.model.ptr, "source", self.mission.source[0])
         scene.place_marker(physics.model.ptr, "estimate", None)
-        self.vehicle.reset(ep["spawn"][None], seeds=np.array([s_vehicle]))
-        for _ in range(self.cfg.plume_warmup_steps):
-            self.plume.step()
+        mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
+        self.context = EpisodeTrace(seed=seed, source=self.mission.source[0].copy(),
+                                    path=[self.mission.vehicle.position[0].copy()])
         self.outcome = None
-        c.path = []
-        self._sense()
+        self._reward, self._terminated, self._truncated = 0.0, False, False
 
     def before_step(self, action, physics):
-        """Action -> command (command_fn) -> the vehicle flies one control step in the local wind."""
         a = np.asarray(getattr(action, "continuous_actions", action), dtype=np.float64).reshape(1, 3)
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action = {a.ravel().tolist()} has non-finite entries")
-        c = self.context
-        c.action = np.clip(a, -1.0, 1.0)
-        c.u_cmd = np.asarray(self.command_fn(c.action, c), dtype=np.float64).reshape(1, 3)
-        self.vehicle.step(c.u_cmd, c.wind, self.cfg.control_dt)
-        if self.cfg.vehicle == "kinematic":
-            physics.data.time += self.cfg.control_dt   # the quadrotor's mj_step advances it itself
+        self._action = np.clip(a, -1.0, 1.0)
 
     def after_step(self, physics):
-        """Plume step, measurement at the new position, outcome, markers."""
-        self.plume.step()
+        """One Mission step (autonomy, RCBF, vehicle, plume, sensor, rules); markers follow."""
+        obs, reward, term, trunc, info = self.mission.step(self._action)
+        self._obs, self._reward = obs[0], float(reward[0])
+        self._terminated, self._truncated = bool(term[0]), bool(trunc[0])
+        self.outcome = info["outcome"][0] or None
         c = self.context
         c.step += 1
-        if self.plume_cfg.source_drift:
-            c.source = np.asarray(self.plume.source, dtype=np.float64).reshape(1, 3).copy()
-            scene.place_marker(physics.model.ptr, "source", c.source[0])
-        if c.estimate is not None:
-            scene.place_marker(physics.model.ptr, "estimate", np.asarray(c.estimate).reshape(-1, 3)[0])
-        if self.plume_cfg.source_drift or c.estimate is not None:
-            mujoco.mj_kinematics(physics.model.ptr, physics.data.ptr)   # the moved markers' geom_xpos
-        self._sense()
-        self.outcome = self._decide_outcome()
+        c.info = {k: (v[0] if isinstance(v, np.ndarray) else v) for k, v in info.items() if k != "reward_terms"}
+        c.reward_terms = {k: float(v[0]) for k, v in info["reward_terms"].items()}
+        c.path.append(self.mission.vehicle.position[0].copy())
+        c.source = self.mission.source[0].copy()
+        c.estimate = info["theta_hat"][0].copy() if info["phase"][0] == 1 else None
+        if self.cfg.vehicle == "kinematic":
+            physics.data.time += self.cfg.control_dt   # the quadrotor's mj_step advances it itself
+        scene.place_marker(physics.model.ptr, "source", c.source)
+        self.show_estimate(physics, c.estimate)
 
-    def _sense(self):
-        """Position, wind and the sensor reading at the drone (Eq. observation_model)."""
-        c = self.context
-        c.position = np.asarray(self.vehicle.position, dtype=np.float64).reshape(1, 3)
-        c.velocity = np.asarray(self.vehicle.velocity, dtype=np.float64).reshape(1, 3)
-        points = c.position[:, None, :]
-        c.wind = np.asarray(self.plume.wind_at(points), dtype=np.float64).reshape(1, 3)
-        true_conc = np.asarray(self.plume.concentration(points), dtype=np.float64).reshape(1)
-        c.y = np.asarray(self.sensor.measure(true_conc), dtype=np.float64).reshape(1)
-        c.signal = np.asarray(sensing.signal(c.y, self.sensor_cfg), dtype=np.float64).reshape(1)
-        c.detected = np.asarray(sensing.detected(c.signal, self.sensor_cfg), dtype=bool).reshape(1)
-        c.compressed = np.asarray(sensing.compress(c.signal, self.sensor_cfg), dtype=np.float64).reshape(1)
-        c.path.append(c.position[0].copy())
-
-    def collided(self) -> bool:
-        """The drone's sphere (radius drone_radius) touches an obstacle sphere or the ground (z = 0)."""
-        p = self.context.position[0]
-        r = self.cfg.drone_radius
-        obs = self.context.obstacles[0, :self.context.counts[0]]
-        gap = np.linalg.norm(obs[:, :3] - p, axis=1) - obs[:, 3]
-        return bool(p[2] < r or np.any(gap < r))
+    def show_estimate(self, physics, position) -> None:
+        """Draw the estimated-source marker at `position` (3,), or hide it (None)."""
+        self.context.estimate = None if position is None else np.asarray(position, dtype=float)
+        scene.place_marker(physics.model.ptr, "estimate", self.context.estimate)
+        mujoco.mj_kinematics(physics.model.ptr, physics.data.ptr)   # the moved markers' geom_xpos
 
     def distance_to_source(self) -> float:
         """||r - theta|| [m] (privileged: logging and the oracle stop only)."""
-        return float(np.linalg.norm(self.context.position[0] - self.context.source[0]))
-
-    def _decide_outcome(self):
-        """A collision wins over a success in the same step (a crash never counts as a find)."""
-        if self.collided():
-            return "collision"
-        if self.distance_to_source() < self.cfg.d_conv:
-            return "success"
-        if self.context.step >= self.step_limit:
-            return "timeout"
-        return None
+        return float(self.mission.distance_to_source()[0])
 
     def get_observation(self, physics):
-        """The raw perception of Eq. (state): r~ = r / L, u~ = [u / u_max^w]_-1^1 / 2 + 1/2, c~, c^det;
-        then the entries of `extra_observation_fn(context)` (the rest of the 15-D state)."""
-        c = self.context
-        domain = np.asarray(self.plume_cfg.domain, dtype=np.float64)
-        obs = collections.OrderedDict()
-        obs["position_normalised"] = np.clip(c.position[0] / domain, 0.0, 1.0)
-        obs["wind_normalised"] = np.clip(c.wind[0] / self.cfg.wind_scale, -1.0, 1.0) / 2.0 + 0.5
-        obs["concentration_compressed"] = np.clip(c.compressed, 0.0, 1.0).astype(np.float64)
-        obs["detection"] = c.detected.astype(np.float64)
-        if self.extra_observation_fn is not None:
-            extra = self.extra_observation_fn(c)
-            for name, spec in self.extra_observation_spec.items():
-                obs[name] = np.asarray(extra[name], dtype=spec.dtype).reshape(spec.shape)
+        """Eq. (state), split into the named groups of OBSERVATIONS (flattened: STATE_NAMES order)."""
+        obs, i = collections.OrderedDict(), 0
+        for name, n in OBSERVATIONS.items():
+            obs[name] = self._obs[i:i + n].astype(np.float64)
+            i += n
         return obs
 
     def get_reward(self, physics):
-        """The paper's step reward Eq. (r_step) plus the terminal reward (gsl_mujoco.rewards.step_reward):
-        R^W1 from context.delta_w1 (0 until the autonomy sets it), R^prog with the true source
-        (privileged), R^safe from context.u_safety (0 without the safety layer)."""
-        c = self.context
-        prev = c.path[-2] if len(c.path) > 1 else c.path[-1]
-        total, terms = rewards.step_reward(
-            self.reward_cfg, np.asarray(c.delta_w1, dtype=np.float64).reshape(1), prev[None], c.position,
-            c.source, np.asarray(c.u_safety, dtype=np.float64).reshape(1, 3),
-            np.array([self.outcome == "success"]), np.array([self.outcome == "timeout"]),
-            np.array([self.outcome == "collision"]))
-        c.reward_terms = {k: float(v[0]) for k, v in terms.items()}
-        return float(total[0])
+        """Eq. (r_step) plus the terminal reward, as the Mission computed it (gsl_mujoco.rewards)."""
+        return self._reward
 
     def get_termination(self, physics):
-        """Discount 0 on success or collision (true terminal states); None otherwise (the time limit
-        is a truncation with discount 1, handled by Environment)."""
-        return 0.0 if self.outcome in ("success", "collision") else None
+        """Discount 0 on success or collision; 1 when a budget (T_s search, T_max tracking) ran out."""
+        if self._terminated:
+            return 0.0
+        return 1.0 if self._truncated else None
 
 
 class Environment(control.Environment):
@@ -326,6 +228,7 @@ class Environment(control.Environment):
         discount = self._task.get_termination(self._physics)
         if discount is None and self._step_count >= self._step_limit:
             discount = 1.0
+            self._task.outcome = "timeout"
         if discount is None:
             return _timestep(False, reward, 1.0, observation)
         self._reset_next_step = True
@@ -339,12 +242,10 @@ def _timestep(last, reward, discount, observation):
 _ENV_KWARGS_TAKEN = ("control_timestep", "n_sub_steps")
 
 
-def make(stage: str, random=None, vehicle: str = "kinematic", stability_class: str = "D",
+def make(stage: str, random=None, vehicle: str = "kinematic", method: str = "sac", stability_class: str = "D",
          obstacles=(3, 5), device: str = "cpu", task_config: dict | None = None,
-         plume_config: PlumeConfig | None = None, sensor_config: SensorConfig | None = None,
-         reward_config: RewardConfig | None = None, command_fn: Callable | None = None,
-         extra_observation_fn: Callable | None = None, extra_observation_spec: dict | None = None,
-         environment_kwargs: dict | None = None) -> Environment:
+         plume_config: PlumeConfig | None = None, autonomy_config: AutonomyConfig | None = None,
+         reward_config: RewardConfig | None = None, environment_kwargs: dict | None = None) -> Environment:
     """The dm_env of `stage` (stage1..stage3). `task_config`: TaskConfig fields to change;
     environment_kwargs go to control.Environment (time_limit [s] defaults to (T_s + T_max) dt)."""
     cfg = stage_config(stage, vehicle=vehicle, stability_class=stability_class,
@@ -357,13 +258,11 @@ def make(stage: str, random=None, vehicle: str = "kinematic", stability_class: s
                           f"legacy_step")
     env_kwargs.setdefault("time_limit", cfg.time_limit)
     plume_cfg = cfg.plume_config(plume_config)
-    vcfg = cfg.vehicle_config(plume_cfg)
     model = scene.build_model(plume_cfg, timestep=cfg.control_dt if cfg.vehicle == "kinematic" else None)
-    veh = make_vehicle(vcfg, nworld=1, model=model)
-    physics = Physics.from_mjdata(veh.datas[0])
-    task = GSLTask(cfg, veh, plume_cfg=plume_cfg, sensor_cfg=sensor_config, reward_cfg=reward_config,
-                   random=random, device=device, command_fn=command_fn,
-                   extra_observation_fn=extra_observation_fn, extra_observation_spec=extra_observation_spec)
+    mission = Mission(cfg, nplume=1, method=method, device=device, autoreset=False, plume_cfg=plume_config,
+                      autonomy_cfg=autonomy_config, reward_cfg=reward_config, model=model)
+    physics = Physics.from_mjdata(mission.vehicle.datas[0])
+    task = GSLTask(mission, random=random)
     return Environment(physics, task, control_timestep=cfg.control_dt, **env_kwargs)
 
 
