@@ -1,0 +1,112 @@
+"""The batched Mission and its gymnasium vector env: equal to the single env, worlds independent,
+episode rules, SAME_STEP autoreset, shared plumes."""
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env  # noqa: F401  (single env checked in test_gym_env)
+
+from gsl_mujoco import suite
+from gsl_mujoco.config import ConfigError, PlumeConfig
+from gsl_mujoco.envs.vector import GSLVectorEnv
+from gsl_mujoco.mission import Mission
+
+FAST_PLUME = PlumeConfig(grid=(16, 8, 8), sor_iterations=4, puff_capacity=128)
+
+
+def rollout(mission, actions):
+    obs = [mission.reset()]
+    for a in actions:
+        obs.append(mission.step(a)[0])
+    return np.array(obs)
+
+
+def test_batched_mission_with_one_world_equals_the_single_env_step_for_step():
+    """The dm_control task draws its episode seed from its RandomState; the same seed given to a
+    one-world Mission reproduces the episode exactly."""
+    env = suite.load("gsl", "stage1", task_kwargs={"random": 5, "plume_config": FAST_PLUME})
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(30, 1, 3))
+    ts = env.reset()
+    single = [np.concatenate(list(ts.observation.values()))]
+    for a in actions:
+        single.append(np.concatenate(list(env.step(a[0]).observation.values())))
+    seed = env.task.context.seed
+    m = Mission("stage1", nplume=1, seed=seed, autoreset=False, plume_cfg=FAST_PLUME)
+    batched = rollout(m, actions)
+    np.testing.assert_allclose(batched[:, 0], np.array(single, np.float32), rtol=0, atol=1e-6)
+
+
+def test_worlds_do_not_leak_into_each_other():
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, size=(25, 2, 3))
+    a = rollout(Mission("stage2", nplume=2, seeds=[10, 20], autoreset=False, plume_cfg=FAST_PLUME), actions)
+    b = rollout(Mission("stage2", nplume=2, seeds=[10, 21], autoreset=False, plume_cfg=FAST_PLUME), actions)
+    np.testing.assert_array_equal(a[:, 0], b[:, 0])          # world 0 untouched by world 1's seed
+    assert not np.allclose(a[:, 1], b[:, 1])
+    with pytest.raises(ConfigError, match="one per plume world"):
+        Mission("stage1", nplume=2, seeds=[1, 2, 3], plume_cfg=FAST_PLUME)
+
+
+def test_shared_plume_gives_every_drone_the_same_gas_and_source():
+    m = Mission("stage1", nplume=2, drones_per_plume=3, seed=4, autoreset=False, plume_cfg=FAST_PLUME)
+    m.reset()
+    assert m.nworld == 6 and list(m.plume_of) == [0, 0, 0, 1, 1, 1]
+    np.testing.assert_array_equal(m.source[0], m.source[2])
+    assert not np.allclose(m.source[0], m.source[3])
+    spawns = m.vehicle.position
+    assert len({tuple(p) for p in spawns[:3]}) == 3          # drones of one plume start apart
+    # the same point in the same plume world reads the same concentration for every drone
+    probe = np.repeat(m.source[:1] + [5.0, 0.0, 0.0], 6, axis=0)
+    c = m.concentration_at_drones(probe)
+    assert c[0] == c[1] == c[2]
+
+
+def test_rules_success_collision_and_frozen_worlds():
+    m = Mission("stage1", nplume=2, seed=3, autoreset=False, plume_cfg=FAST_PLUME)
+    m.reset()
+    pos = m.vehicle.position
+    pos[0] = m.source[0] + [0.0, 0.0, 1.0]                      # at the source: success
+    pos[1] = m.obstacles[1, 0, :3]                              # inside an obstacle: collision
+    m.vehicle.reset(pos, np.zeros(2, np.int64))
+    _, reward, term, trunc, info = m.step(np.zeros((2, 3)))
+    assert list(info["outcome"]) == ["success", "collision"] and term.all() and not trunc.any()
+    assert m.all_done and list(m.outcome) == ["success", "collision"]
+    r_before = m.vehicle.position
+    _, reward, term, _, info = m.step(np.ones((2, 3)))           # ended worlds are frozen
+    np.testing.assert_allclose(m.vehicle.position, r_before, atol=0.05 * 0.1 + 1e-12)
+    assert not term.any() and np.all(reward == 0.0) and not info["live"].any()
+
+
+def test_search_budget_ends_an_undetected_episode_as_timeout():
+    m = Mission("stage2", nplume=1, seed=0, autoreset=False, plume_cfg=FAST_PLUME)
+    m.task = m.task.replace(search_steps=3)
+    m.reset()
+    flags = [m.step(np.zeros((1, 3)))[3][0] for _ in range(3)]
+    assert flags == [False, False, True] and m.outcome[0] == "timeout"
+
+
+def test_vector_env_same_step_autoreset_and_learn_mask():
+    env = GSLVectorEnv("stage1", num_plumes=2, drones_per_plume=2, seed=0, plume_period=6, plume_cfg=FAST_PLUME)
+    assert env.num_envs == 4
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    for k in range(6):
+        obs, rew, term, trunc, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs) and rew.shape == (4,)
+        assert info["executed_action"].shape == (4, 3) and np.all(np.abs(info["executed_action"]) <= 1.0 + 1e-6)
+        assert not np.any(info["learn_mask"] & (info["phase"] == 0))
+    # the plume period ran out at step 6: every episode was cut (truncated) and restarted
+    assert trunc.all() and list(info["outcome"]) == ["resampled"] * 4
+    assert info["_final_obs"].all() and not np.allclose(info["final_obs"], obs)
+    assert env.mission.steps.max() == 0
+
+
+def test_vector_env_is_reproducible_per_seed():
+    def run(seed):
+        env = GSLVectorEnv("stage2", num_plumes=2, seed=seed, plume_cfg=FAST_PLUME)
+        out = [env.reset(seed=seed)[0]]
+        for a in np.random.default_rng(2).uniform(-1, 1, (5, 2, 3)):
+            out.append(env.step(a)[0])
+        return np.array(out)
+
+    np.testing.assert_array_equal(run(7), run(7))
+    assert not np.allclose(run(7), run(8))
