@@ -35,6 +35,7 @@ from .planning.supervisor import Supervisor
 from .safety.rcbf import RCBF
 from .sensing import compress, detected, signal
 from .state import build_state
+from .timing import BlockTimer
 
 METHODS = ("emgr", "emgr-pf-kl", "sac")
 
@@ -60,13 +61,14 @@ class Onboard:
     """The autonomy stack of `nworld` drones (one per world)."""
 
     def __init__(self, plume_cfg: PlumeConfig, nworld: int = 1, method: str = "sac",
-                 cfg: AutonomyConfig | None = None, seeds=None):
+                 cfg: AutonomyConfig | None = None, seeds=None, timer: BlockTimer | None = None):
         if method not in METHODS:
             raise ConfigError(f"method = {method!r} is not one of {list(METHODS)}")
         self.cfg = cfg = cfg or AutonomyConfig()
         self.plume_cfg, self.nworld, self.method = plume_cfg, int(nworld), method
         self.use_pf = method in ("emgr-pf-kl", "sac")
         self.use_rl = method == "sac"
+        self.timer = timer or BlockTimer()
         W = self.nworld
         seeds = np.arange(W) if seeds is None else np.asarray(seeds, dtype=np.int64).reshape(W)
         self.mle = MLE(cfg.mle, plume_cfg, W, sensor_cfg=cfg.sensor)
@@ -132,34 +134,42 @@ class Onboard:
         tracking = self.phase == 1
         # Algorithm 1: Phase 0 updates the estimators on detections only, Phase 1 on every measurement.
         enters = det | tracking
-        self.mle.add(y, r, wind, mask=enters)
-        u_f = self.mle.filtered_wind
-        theta_mle, valid = self.mle.estimate()
+        t = self.timer
+        with t("mle"):
+            self.mle.add(y, r, wind, mask=enters)
+            u_f = self.mle.filtered_wind
+            theta_mle, valid = self.mle.estimate()
         if self.use_pf:
-            self.pf.update(y, r, u_f, mask=enters)
+            with t("pf"):
+                self.pf.update(y, r, u_f, mask=enters)
         # Phase switch: plume detected and an estimate available.
         start = (~tracking) & det & valid
         self.phase[start] = 1
         tracking = self.phase == 1
         self.phase1_steps[tracking] += 1
 
-        self.d_kl = np.where(valid, window_mismatch(self.mle.window(), theta_mle, self.forward, cfg.kl), 0.0)
-        if self.use_pf:
-            self.theta_hat, self.w_fuse = self.supervisor.fuse(theta_mle, self.pf.estimate, self.d_kl,
-                                                               tracking)
-        else:
-            self.theta_hat, self.w_fuse = theta_mle, np.zeros(self.nworld)
+        with t("kl"):
+            self.d_kl = np.where(valid, window_mismatch(self.mle.window(), theta_mle, self.forward, cfg.kl), 0.0)
+        with t("supervisor"):
+            if self.use_pf:
+                self.theta_hat, self.w_fuse = self.supervisor.fuse(theta_mle, self.pf.estimate, self.d_kl,
+                                                                   tracking)
+            else:
+                self.theta_hat, self.w_fuse = theta_mle, np.zeros(self.nworld)
 
         def conc_fn(points, theta):
             return self.forward.at(points, u_f, theta)
 
-        self.gramian.update(conc_fn, r, self.theta_hat, active=tracking)
-        self.v_emgr = np.where(tracking[:, None],
-                               self.planner.velocity(conc_fn, r, self.theta_hat, self.gramian.W), 0.0)
-        self.v_search = self.search.velocity(r, wind)
+        with t("gramian_planner"):
+            self.gramian.update(conc_fn, r, self.theta_hat, active=tracking)
+            self.v_emgr = np.where(tracking[:, None],
+                                   self.planner.velocity(conc_fn, r, self.theta_hat, self.gramian.W), 0.0)
+        with t("search"):
+            self.v_search = self.search.velocity(r, wind)
         if self.use_rl:
-            w_act, self.supervisor_info = self.supervisor.step(r, self.theta_hat, self.d_kl, self.n_void)
-            self.w_act = np.where(tracking, w_act, 0.0)
+            with t("supervisor"):
+                w_act, self.supervisor_info = self.supervisor.step(r, self.theta_hat, self.d_kl, self.n_void)
+                self.w_act = np.where(tracking, w_act, 0.0)
         return self._state(r, wind, sig, det)
 
     # --- second half of a step ---
@@ -174,6 +184,7 @@ class Onboard:
         else:
             v_track = self.v_emgr
         u_blend = np.where(tracking, v_track, self.v_search)
-        u_safe, info = self.rcbf.filter(u_blend, r, obstacles, counts)
+        with self.timer("rcbf"):
+            u_safe, info = self.rcbf.filter(u_blend, r, obstacles, counts)
         info.update(u_blend=u_blend, u_safe=u_safe, phase=self.phase.copy(), w_act=self.w_act.copy())
         return u_safe, info

@@ -26,6 +26,7 @@ from .plume.world import PlumeWorld
 from .rewards import posterior_shift, step_reward
 from .scene import sample_episode, sample_spawn
 from .sensing import Sensor
+from .timing import BlockTimer
 from .vehicle import make_vehicle
 
 OUTCOMES = ("success", "collision", "timeout", "resampled")
@@ -38,7 +39,7 @@ class Mission:
                  method: str = "sac", vehicle: str | None = None, device: str = "cpu", seed: int = 0,
                  seeds=None, autoreset: bool = True, plume_period: int | None = None,
                  plume_cfg: PlumeConfig | None = None, autonomy_cfg: AutonomyConfig | None = None,
-                 reward_cfg: RewardConfig | None = None, model=None):
+                 reward_cfg: RewardConfig | None = None, model=None, profile: bool = False):
         check_int("nplume", nplume, 1)
         check_int("drones_per_plume", drones_per_plume, 1)
         task = stage if isinstance(stage, TaskConfig) else stage_config(stage)
@@ -58,7 +59,8 @@ class Mission:
         self.plume = PlumeWorld(self.plume_cfg, self.nplume, device)
         self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=0)
         self.vehicle = make_vehicle(task.vehicle_config(self.plume_cfg), W, model)
-        self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg)
+        self.timer = BlockTimer(profile)     # per-block seconds, for the benchmarks
+        self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg, timer=self.timer)
         self.reseed(seed, seeds)
         self.obstacles = np.zeros((self.nplume, self.plume_cfg.max_obstacles, 4))
         self.counts = np.zeros(self.nplume, dtype=np.int64)
@@ -165,18 +167,22 @@ class Mission:
             raise ConfigError(f"actions has shape {actions.shape}, expected ({self.nworld}, 3)")
         live = ~self.done
         r_prev = self.vehicle.position.copy()
-        particles_prev = self.onboard.pf.particles.copy()
-        weights_prev = self.onboard.pf.weights.copy()
+        particles_prev, weights_prev = self.onboard.pf.particles.copy(), self.onboard.pf.weights.copy()
         u_safe, safety = self.onboard.act(actions, r_prev, self.obstacles[self.plume_of],
                                           self.counts[self.plume_of])
         learn_mask = (safety["phase"] == 1) & live
         u_cmd = np.where(live[:, None], u_safe, 0.0)
-        r = self.vehicle.step(u_cmd, self.wind_at_drones(r_prev))
-        self.plume.step()
+        t = self.timer
+        with t("vehicle"):
+            r = self.vehicle.step(u_cmd, self.wind_at_drones(r_prev))
+        with t("plume"):
+            self.plume.step()
         self.plume_steps += 1
         self.steps[live] += 1
-        y = self.sensor.measure(self.concentration_at_drones(r))
-        obs = self.onboard.perceive(r, self.wind_at_drones(r), y)
+        with t("sensor"):
+            y = self.sensor.measure(self.concentration_at_drones(r))
+            wind = self.wind_at_drones(r)
+        obs = self.onboard.perceive(r, wind, y)
 
         # episode rules (paper IV-F, V-A)
         theta = self.source
@@ -193,8 +199,14 @@ class Mission:
         terminated = success | collision
         truncated = timeout | resampled
 
-        delta_w1 = posterior_shift(particles_prev, weights_prev, self.onboard.pf.particles,
-                                   self.onboard.pf.weights) if self.onboard.use_pf else np.zeros(self.nworld)
+        # R^W1 (Eq. r_emd): the PF only moves in Phase 1, so the shift is computed there only.
+        delta_w1 = np.zeros(self.nworld)
+        moved = np.flatnonzero(live & (phase == 1)) if self.onboard.use_pf else np.array([], int)
+        pf = self.onboard.pf
+        with t("reward_w1"):
+            if moved.size:
+                delta_w1[moved] = posterior_shift(particles_prev[moved], weights_prev[moved],
+                                                  pf.particles[moved], pf.weights[moved])
         u_s = u_safe - safety["u_blend"]
         reward, terms = step_reward(cfg, delta_w1, r_prev, r, theta, u_s, success, timeout, collision)
         reward = np.where(live, reward, 0.0)

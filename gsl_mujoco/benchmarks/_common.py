@@ -1,0 +1,41 @@
+"""Helpers shared by the benchmarks."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def int_list(text: str) -> list:
+    try:
+        values = [int(v) for v in str(text).split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"{text!r} is not a comma list of integers, e.g. 1,16,64") from None
+    if not values or min(values) < 1:
+        raise ValueError(f"{text!r}: every entry must be an integer >= 1")
+    return values
+
+
+def run_mission(mission, steps: int, warmup: int, policy=None, seed: int = 0) -> dict:
+    """Step a Mission `warmup` steps, then time `steps` steps; per-block ms per step from its timer."""
+    rng = np.random.default_rng(seed)
+    W = mission.nworld
+    obs = mission.reset()
+    act = policy or (lambda o: rng.uniform(-1.0, 1.0, size=(W, 3)))
+    for _ in range(warmup):
+        obs = mission.step(act(obs))[0]
+    mission.timer.reset()
+    tracking = 0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        with mission.timer("policy"):
+            a = act(obs)
+        obs, _, _, _, info = mission.step(a)
+        tracking += int((info["phase"] == 1).sum())
+    wall = time.perf_counter() - t0
+    blocks = mission.timer.ms_per_step(steps)
+    blocks["other"] = max(0.0, 1e3 * wall / steps - sum(blocks.values()))
+    return {"worlds": W, "steps": steps, "wall_s": wall, "mission_steps_per_s": steps / wall,
+            "agent_steps_per_s": steps * W / wall, "phase1_fraction": tracking / (steps * W),
+            "ms_per_step": blocks,
+            "share": {k: v / (1e3 * wall / steps) for k, v in blocks.items()}}

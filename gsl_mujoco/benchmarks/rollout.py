@@ -1,0 +1,98 @@
+"""``gsl bench rollout``: closed-loop agent steps per second of the batched rollout (plume + vehicle
++ autonomy + RCBF + a policy forward pass), the time share of each block, the memory per world,
+and batched-vs-separate stepping of 16 worlds."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+NAME = "rollout"
+HELP = "agent steps/s of the batched rollout per nworld and drones_per_plume, block shares, memory"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--device", default="cpu", help="cpu or cuda (plume and policy)")
+    parser.add_argument("--nworld", default="1,4,16", help="comma list of plume-world counts")
+    parser.add_argument("--drones-per-plume", default="1,8", help="comma list of drones per plume world")
+    parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--warmup", type=int, default=200)
+    parser.add_argument("--stage", type=int, choices=(1, 2, 3), default=1)
+    parser.add_argument("--vehicle", choices=("kinematic", "quadrotor"), default="kinematic")
+    parser.add_argument("--compare", type=int, default=16,
+                        help="worlds for the batched-vs-separate comparison (0: skip)")
+
+
+def policy_forward(device: str, nworld: int):
+    """The SAC actor's deterministic forward pass on `device` (random weights: cost, not skill)."""
+    import torch
+
+    from gsl_mujoco.agents.sac import Actor
+    from gsl_mujoco.config import SACConfig
+
+    actor = Actor(15, 3, SACConfig()).to(device)
+    torch_device = torch.device(device if device != "cuda" else "cuda:0")
+
+    def act(obs):
+        with torch.no_grad():
+            return actor.deterministic(torch.as_tensor(obs, device=torch_device)).cpu().numpy()
+
+    return act
+
+
+def memory_bytes(device: str):
+    import warp as wp
+
+    if not device.startswith("cuda"):
+        return None
+    try:
+        return int(wp.get_mempool_used_mem_current(device))
+    except Exception:   # older Warp without mempool statistics
+        return None
+
+
+def separate_vs_batched(args, n: int) -> dict:
+    """n single-world Missions stepped one after another vs one Mission of n worlds."""
+    from gsl_mujoco.mission import Mission
+
+    from ._common import run_mission
+
+    stage = f"stage{args.stage}"
+    singles = [Mission(stage, nplume=1, vehicle=args.vehicle, device=args.device, seed=i) for i in range(n)]
+    obs = [m.reset() for m in singles]
+    rng = np.random.default_rng(0)
+    for _ in range(args.warmup):
+        obs = [m.step(rng.uniform(-1, 1, (1, 3)))[0] for m in singles]
+    t0 = time.perf_counter()
+    for _ in range(args.steps):
+        obs = [m.step(rng.uniform(-1, 1, (1, 3)))[0] for m in singles]
+    separate = args.steps * n / (time.perf_counter() - t0)
+    batched = run_mission(Mission(stage, nplume=n, vehicle=args.vehicle, device=args.device, seed=0,
+                                  profile=True), args.steps, args.warmup)["agent_steps_per_s"]
+    return {"worlds": n, "separate_agent_steps_per_s": separate, "batched_agent_steps_per_s": batched,
+            "speedup": batched / separate, "target_speedup": 8}
+
+
+def run(args) -> dict:
+    from gsl_mujoco.mission import Mission
+    from gsl_mujoco.warp_util import resolve_device
+
+    from ._common import int_list, run_mission
+
+    device = resolve_device(args.device)
+    out = {"device": device, "stage": args.stage, "vehicle": args.vehicle, "runs": []}
+    for dpp in int_list(args.drones_per_plume):
+        for n in int_list(args.nworld):
+            before = memory_bytes(device)
+            m = Mission(f"stage{args.stage}", nplume=n, drones_per_plume=dpp, vehicle=args.vehicle,
+                        device=device, seed=0, profile=True)
+            used = memory_bytes(device)
+            res = run_mission(m, args.steps, args.warmup, policy_forward("cuda" if device.startswith("cuda")
+                                                                         else "cpu", m.nworld))
+            res.update(plume_worlds=n, drones_per_plume=dpp)
+            if used is not None and before is not None:
+                res["device_bytes_per_plume_world"] = (used - before) / n
+            out["runs"].append(res)
+    if args.compare:
+        out["batched_vs_separate"] = separate_vs_batched(args, args.compare)
+    return out
