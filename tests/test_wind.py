@@ -44,11 +44,11 @@ def test_projection_removes_divergence_around_obstacles():
     before = fluid_rms(raw.divergence(), solid)
     after = fluid_rms(wf.divergence(), solid)
     assert before > 1e-3                              # the obstacles make the forced field divergent
-    assert before / after > 1000.0                    # measured 1.6e4 (Rhie-Chow flux divergence)
+    assert before / after > 1000.0                    # measured 1.3e6 (Rhie-Chow flux divergence)
     # the diagnostic is the Poisson residual of the last solve
     assert after == pytest.approx(wf.pressure_residual()[0], rel=1e-3)
     # the plain face means of the cell velocities improve too (checkerboard modes are not seen by L)
-    assert before / fluid_rms(wf.divergence(rhie_chow=False), solid) > 3.0   # measured 5.6
+    assert before / fluid_rms(wf.divergence(rhie_chow=False), solid) > 10.0  # measured 17.9
     for _ in range(5):
         wf.step()
     assert before / fluid_rms(wf.divergence(), solid) > 1000.0             # measured 9.8e3
