@@ -39,7 +39,7 @@ from . import wind_kernels as K
 
 # Projections applied by reset() to the forced initial field, each cfg.sor_iterations sweeps
 # warm-started from the last (ours: on 64x32x32 with 3 spheres, 4 cut the flux divergence 87x,
-# 16 cut it 5500x and the plain face-mean divergence 23x; ~0.1 s per reset on one CPU thread).
+# 16 cut it 5500x and the plain face-mean divergence 23x; ~0.2 s per reset on one loaded CPU thread).
 RESET_PROJECTIONS = 16
 # Jacobi sweeps of the implicit viscosity step when cfg.viscosity > 0 (ours: nu dt / h^2 << 1 here).
 VISCOSITY_JACOBI_SWEEPS = 4
