@@ -58,6 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="cut the survey short (smoke tests)")
     parser.add_argument("--save-record", type=Path, default=None,
                         help="also store the recorded flights (positions, readings, winds, sources) as .npz")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="replay flights stored by --save-record instead of simulating them")
 
 
 def survey_path(source: np.ndarray, direction: float, plume_cfg) -> np.ndarray:
@@ -159,7 +161,12 @@ def run(args) -> int:
 
     grid = parse_grid(args.grid)
     plume_cfg, sensor_cfg = PlumeConfig(), SensorConfig()
-    rec = record(args, plume_cfg, sensor_cfg)
+    if args.record is not None:
+        with np.load(args.record) as f:
+            rec = {k: f[k] for k in f.files}
+        rec.update(steps=rec["y"].shape[1], device=f"replay of {args.record.name}")
+    else:
+        rec = record(args, plume_cfg, sensor_cfg)
     if args.save_record is not None:
         np.savez_compressed(args.save_record, **{k: rec[k] for k in ("r", "y", "wind", "source", "direction")})
     mean_err, median_err, valid_frac = [], [], []
@@ -182,7 +189,7 @@ def run(args) -> int:
         "valid_fraction": valid_frac,
         "settings": {
             "score": "mean MLE localisation error [m] over checkpoints where the estimate is valid",
-            "trajectories": args.trajectories, "seed": args.seed, "spinup_s": args.spinup,
+            "trajectories": int(rec["y"].shape[0]), "seed": args.seed, "spinup_s": args.spinup,
             "eval_every": args.eval_every, "steps": rec["steps"], "device": rec["device"],
             "legs_downwind_m": list(LEGS), "leg_half_width_m": LEG_HALF, "speed_m_s": SPEED,
             "source_region": [list(b) for b in STAGE1_REGION], "window": base.window,

@@ -48,14 +48,19 @@ class ForwardConfig:
 class MLEConfig:
     """Eq. (proj_mle) over a sliding window and its coarse-to-fine grid search; Eq. (gl_weights) filter."""
 
-    # Sliding window of N measurements (ours; the paper gives no N: 100 samples = 10 s of flight at
-    # 10 Hz, a crosswind pass through a plume ~20-40 m wide at 4-8 m/s).
-    window: int = 100
-    # eps_mle of Eq. (proj_mle) [(kg/m^3)^2] (ours): the centred energy of a prediction varying by
-    # ~1e-6 kg/m^3 (1% of sigma_e) over the window. Hypotheses predicting less variation than that
-    # along the path are discounted instead of winning by the score's invariance to the scale of a;
-    # a larger value biases the estimate toward the path (hypotheses that predict more signal).
-    eps_mle: float = 1e-10
+    # Sliding window of N measurements (ours; the paper gives no N): 200 samples = 20 s at 10 Hz.
+    # Replaying 24 recorded survey flights of `gsl tune-alpha` (seed 1) through the MLE, the mean
+    # localisation error was 27.4 / 21.1 / 19.2 m for N = 100 / 200 / 400 (eps_mle = 1e-10); 200
+    # halves the cost of 400 per estimate.
+    window: int = 200
+    # eps_mle of Eq. (proj_mle) [(kg/m^3)^2] (ours, tuned on the replay above): hypotheses whose
+    # predicted centred signal energy along the path is small against eps_mle are discounted instead
+    # of winning by the score's invariance to the scale of a; this guards against the mean-plume
+    # model's mismatch with the intermittent puffs. Same replay, N = 200: mean error 20.6 / 19.4 /
+    # 17.8 / 15.7 / 15.1 / 16.7 m for eps_mle = 1e-9 / 1e-8 / 1e-7 / 1e-6 / 4e-6 / 2e-5 (larger
+    # values pull the estimate toward the path). For scale: N sigma_e^2 = 2e-6. On exact synthetic
+    # data a small eps_mle is best (tests/test_mle.py).
+    eps_mle: float = 4e-6
     # Keep the fitted scale of a(theta) non-negative: anti-correlated hypotheses score 0 (ours: the
     # projected correlation is the MLE of Y = beta a + c with free beta; an emission rate beta < 0
     # is unphysical, and Eq. (proj_mle)'s square would otherwise reward anti-correlation).
@@ -102,13 +107,15 @@ class ParticleFilterConfig:
 
     particles: int = 2000                # N_p (ours: ~1 particle per 200 m^3 of the 256x128x12 m prior)
     ess_threshold: float = 0.5           # resample when ESS < threshold * N_p (ours: the usual N_p/2)
-    # Model error added to sigma_e in quadrature (ours): the continuous-release mean plume cannot
-    # predict puff intermittency, so the likelihood of Eq. (pf_update) uses
-    # sigma^2 = sigma_e^2 + model_error_abs^2 + (model_error_rel * C(r; theta))^2;
-    # the relative part is the meander of the instantaneous plume about its mean, the absolute part
-    # the model's error at the plume edge.
-    model_error_abs: float = 2e-4        # [kg/m^3]
-    model_error_rel: float = 0.5         # [-]
+    # Model error added to sigma_e in quadrature (ours), so the likelihood of Eq. (pf_update) uses
+    # sigma^2 = sigma_e^2 + model_error_abs^2 + (model_error_rel * C(r; theta))^2 (per particle):
+    # the absolute part keeps the weights from collapsing on the mean-plume model's error, the
+    # relative part allows for the meander of the instantaneous plume. Replaying 24 recorded survey
+    # flights (seed 1), mean / final-median error of the PF mean: rel 0, abs 1e-4: 12.6 / 4.7 m;
+    # rel 0.1, abs 1e-4: 12.9 / 4.8 m; rel 0.1, abs 2e-4: 14.4 / 5.4 m; rel 0.5, abs 2e-4:
+    # 18.8 / 8.1 m; rel 1: ~30 / ~19 m (a large relative part makes over-predicting hypotheses cheap).
+    model_error_abs: float = 1e-4        # [kg/m^3]
+    model_error_rel: float = 0.1         # [-]
     # Jitter after resampling: per axis std = max(jitter_min, jitter_scale * weighted particle std)
     # (ours: a shrunk kernel as in regularised PFs, with a floor so the cloud never freezes).
     jitter_scale: float = 0.1            # [-]

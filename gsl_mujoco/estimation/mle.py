@@ -85,6 +85,7 @@ class MLE:
         return self.wind_filter.filtered.copy()
 
     def reset(self, worlds=None) -> None:
+        """Empty the window and the wind history of the given worlds (all if None)."""
         idx = np.arange(self.nworld) if worlds is None else np.atleast_1d(np.asarray(worlds))
         self.wind_filter.reset(idx)
         for buf in (self._y, self._r, self._u, self._a_coarse):
