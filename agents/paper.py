@@ -107,22 +107,50 @@ def markdown_tables(results: dict, baseline_stage: int) -> str:
                       "", "## Table II (paper)", *p2, "", note, ""])
 
 
-def regenerate(out: Path, episodes: int = 100, stages=(1, 2, 3), baseline_stage: int = 2, seed: int = 0,
-               vehicle: str = "kinematic", batch: int = 16, device: str = "cpu", policy_dir=None,
-               progress: bool = True, horizon: int = 2000) -> dict:
-    """Evaluate every configuration, write tables (Markdown, JSON) and figures under `out`."""
+def slug(label: str) -> str:
+    return label.lower().replace("+", "-").replace(" ", "")
+
+
+def evaluate_configuration(out: Path, label: str, method: str, stage: int, episodes: int, seed: int,
+                           vehicle: str, batch: int, device: str, policy_dir=None, progress: bool = True) -> dict:
+    """Fly one configuration and store it as out/<slug>.json (records + summary)."""
+    policy_file = Path(policy_dir) / f"stage{stage}.pt" if (policy_dir and method == "sac") else None
+    records = run_episodes(method, f"stage{stage}", episodes, seed, vehicle, batch, policy_file, device,
+                           progress=progress)
+    result = {"label": label, "method": method, "stage": stage, "episodes": episodes, "seed": seed,
+              "vehicle": vehicle, "summary": summarize(records), "records": records}
     out.mkdir(parents=True, exist_ok=True)
-    results = {}
-    for label, method, stage in configurations(stages, baseline_stage):
-        policy_file = Path(policy_dir) / f"stage{stage}.pt" if (policy_dir and method == "sac") else None
-        records = run_episodes(method, f"stage{stage}", episodes, seed, vehicle, batch, policy_file, device,
-                               progress=progress)
-        results[label] = {"method": method, "stage": stage, "summary": summarize(records), "records": records}
+    tmp = out / f".{slug(label)}.json.tmp"
+    tmp.write_text(json.dumps(result, indent=1))
+    tmp.replace(out / f"{slug(label)}.json")
+    return result
+
+
+def report(out: Path, baseline_stage: int, horizon: int = 2000) -> dict:
+    """Tables (Markdown, JSON) and figures from the configuration files in `out`, in Table I order."""
+    order = list(PAPER_TABLE1)
+    found = [json.loads(p.read_text()) for p in sorted(out.glob("*.json")) if p.name != "results.json"]
+    found = [r for r in found if "label" in r and "records" in r]
+    if not found:
+        raise FileNotFoundError(f"no configuration results (*.json written by `gsl paper`) in {out}")
+    found.sort(key=lambda r: order.index(r["label"]) if r["label"] in order else len(order))
+    results = {r["label"]: r for r in found}
     md = markdown_tables(results, baseline_stage)
     (out / "tables.md").write_text(md)
     (out / "results.json").write_text(json.dumps(
-        {"episodes": episodes, "seed": seed, "vehicle": vehicle, "baseline_stage": baseline_stage,
-         "configurations": results}, indent=1))
+        {label: {k: v for k, v in r.items() if k != "records"} for label, r in results.items()}, indent=1))
     figures = plot_figures(results, out, horizon)
     return {"tables": str(out / "tables.md"), "json": str(out / "results.json"),
             "figures": [str(p) for p in figures], "markdown": md}
+
+
+def regenerate(out: Path, episodes: int = 100, stages=(1, 2, 3), baseline_stage: int = 2, seed: int = 0,
+               vehicle: str = "kinematic", batch: int = 16, device: str = "cpu", policy_dir=None,
+               progress: bool = True, only=None) -> dict:
+    """Evaluate the configurations (all, or the labels in `only`), then write the report."""
+    for label, method, stage in configurations(stages, baseline_stage):
+        if only and label not in only:
+            continue
+        evaluate_configuration(out, label, method, stage, episodes, seed, vehicle, batch, device, policy_dir,
+                               progress)
+    return report(out, baseline_stage)

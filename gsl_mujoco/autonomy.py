@@ -124,16 +124,18 @@ class Onboard:
                            cfg=cfg.state, domain=self.plume_cfg.domain)
 
     # --- first half of a step ---
-    def perceive(self, r, wind, y) -> np.ndarray:
-        """Run estimation, fusion, Gramians, planner and supervisor; return the 15-D state (W,15)."""
+    def perceive(self, r, wind, y, active=None) -> np.ndarray:
+        """Run estimation, fusion, Gramians, planner and supervisor; return the 15-D state (W,15).
+        `active` (W,) bool: worlds whose episode is over (False) feed no estimator (saves their cost)."""
         cfg = self.cfg
         r, wind, y = (np.asarray(a, dtype=float) for a in (r, wind, y))
+        active = np.ones(self.nworld, bool) if active is None else np.asarray(active, dtype=bool)
         sig = signal(y, cfg.sensor)
         det = detected(sig, cfg.sensor)
         self.n_void = np.where(det, 0, self.n_void + 1)
         tracking = self.phase == 1
         # Algorithm 1: Phase 0 updates the estimators on detections only, Phase 1 on every measurement.
-        enters = det | tracking
+        enters = (det | tracking) & active
         t = self.timer
         with t("mle"):
             self.mle.add(y, r, wind, mask=enters)
@@ -161,7 +163,7 @@ class Onboard:
             return self.forward.at(points, u_f, theta)
 
         with t("gramian_planner"):
-            self.gramian.update(conc_fn, r, self.theta_hat, active=tracking)
+            self.gramian.update(conc_fn, r, self.theta_hat, active=tracking & active)
             self.v_emgr = np.where(tracking[:, None],
                                    self.planner.velocity(conc_fn, r, self.theta_hat, self.gramian.W), 0.0)
         with t("search"):

@@ -182,7 +182,7 @@ class Mission:
         with t("sensor"):
             y = self.sensor.measure(self.concentration_at_drones(r))
             wind = self.wind_at_drones(r)
-        obs = self.onboard.perceive(r, wind, y)
+        obs = self.onboard.perceive(r, wind, y, active=live)
 
         # episode rules (paper IV-F, V-A)
         theta = self.source

@@ -30,16 +30,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--policy-dir", type=Path, default=None,
                         help="folder with stage1.pt.. (default: the shipped policies)")
+    parser.add_argument("--only", default=None,
+                        help="comma list of configuration labels to fly (e.g. 'MLE+EMGR,Stage 1'); each is "
+                             "stored as OUT/<label>.json, so runs can be split and merged")
+    parser.add_argument("--report-only", action="store_true",
+                        help="fly nothing: rebuild tables and figures from the JSON files in --out")
     parser.add_argument("--no-progress", action="store_true")
 
 
 def run(args) -> int:
-    from gsl_mujoco.agents.paper import regenerate
+    from gsl_mujoco.agents.paper import configurations, regenerate, report
 
     if args.episodes < 1:
         raise SystemExit(f"--episodes = {args.episodes} must be >= 1")
-    result = regenerate(args.out, args.episodes, args.stages, args.baseline_stage, args.seed, args.vehicle,
-                        args.batch, args.device, args.policy_dir, progress=not args.no_progress)
+    if args.report_only:
+        result = report(args.out, args.baseline_stage)
+    else:
+        only = None
+        if args.only:
+            only = [s.strip() for s in args.only.split(",")]
+            labels = [c[0] for c in configurations(args.stages, args.baseline_stage)]
+            bad = [s for s in only if s not in labels]
+            if bad:
+                raise SystemExit(f"--only {bad}: not among the configurations {labels}")
+        result = regenerate(args.out, args.episodes, args.stages, args.baseline_stage, args.seed, args.vehicle,
+                            args.batch, args.device, args.policy_dir, progress=not args.no_progress, only=only)
     print(result["markdown"])
     print(f"wrote {result['tables']}, {result['json']}, " + ", ".join(result["figures"]))
     return 0

@@ -27,6 +27,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-episodes", type=int, default=8)
     parser.add_argument("--checkpoint-every", type=int, default=10_000)
     parser.add_argument("--learning-starts", type=int, default=None, help="override SACConfig.learning_starts")
+    parser.add_argument("--updates-per-step", type=float, default=None,
+                        help="override SACConfig.updates_per_step (gradient updates per stored transition)")
+    parser.add_argument("--hidden", type=int, default=None, help="override the hidden width of both layers")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (Warp and numpy use the rest)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -36,7 +40,8 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
     from gsl_mujoco.envs.vector import GSLVectorEnv
 
     name = f"stage{stage}"
-    sac = {} if args.learning_starts is None else {"learning_starts": args.learning_starts}
+    sac = {k: v for k, v in (("learning_starts", args.learning_starts), ("updates_per_step", args.updates_per_step),
+                             ("hidden", (args.hidden, args.hidden) if args.hidden else None)) if v is not None}
     settings = TrainSettings(out=str(out), total_steps=args.total_steps, seed=args.seed, device=args.device,
                              eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                              checkpoint_every=args.checkpoint_every, label=name,
@@ -57,6 +62,9 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
 
 
 def run(args) -> int:
+    import torch
+
+    torch.set_num_threads(max(1, args.threads))
     stages = (1, 2, 3) if args.curriculum else (args.stage,)
     init = args.init_from
     results = {}
