@@ -47,7 +47,11 @@ class PlumeConfig:
     ou_sigma_uv: float = 0.15                  # OU intensity of horizontal gusts [m/s/sqrt(s)] (sim)
     ou_kappa_w: float = 0.05                   # OU mean reversion of vertical gusts [1/s] (sim)
     ou_sigma_w: float = 0.05                   # OU intensity of vertical gusts [m/s/sqrt(s)] (sim)
-    forcing_timescale: float = 5.0             # relaxation time of u toward the forced profile [s] (ours)
+    # Relaxation time of u toward the forced profile [s] (ours: with the sim's ground drag, 1.5 s keeps
+    # the mean speed at z_ref = 10 m near the configured 1.5 m/s (measured 1.33 m/s; 5 s gave 0.81)
+    # and the field's maximum at 3.7 m/s, the value of the paper's Fig. 2a; 1 s would give 1.47 m/s
+    # but lets 7% of the free stream flow into obstacles between projections, 1.5 s less than 3%).
+    forcing_timescale: float = 1.5
     stability_class: str = "D"                 # Pasquill-Gifford class (paper V-A)
     ground_drag_cells: int = 3                 # lowest cells with proportional drag (sim)
     ground_drag: float = 0.08                  # drag factor 1 - c (1 - k/n) per fluid step (sim)
