@@ -90,7 +90,8 @@ class SourceDrift:
 class PlumeWorld:
     """WindField + PuffSet + source (OU drift when cfg.source_drift) + clock, for nworld worlds."""
 
-    def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False):
+    def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
+                 cuda_graph: bool = True):
         self.cfg = cfg
         self.nworld = int(nworld)
         self.device = resolve_device(device)
@@ -100,6 +101,10 @@ class PlumeWorld:
         self._buffers = PointBuffer(self.nworld, self.device)
         self._steps = 0
         self._seeds = np.zeros(self.nworld, np.int64)
+        # On CUDA the fluid steps of a control step (fixed shapes and arguments) replay as one CUDA
+        # graph, captured at the first step after the kernels are loaded; not while profiling.
+        self._use_graph = cuda_graph and self.device.startswith("cuda") and not profile
+        self._graph = None
 
     def reset(self, seeds, sources, obstacles, counts, mean_speed=None, direction=None) -> None:
         """New episode: seeds int (nworld,), sources (nworld,3) [m] inside the domain and outside every
@@ -129,9 +134,20 @@ class PlumeWorld:
         if moving:
             self.drift.step(cfg.control_dt)
         self.puffs.step(cfg.control_dt, self.wind, self.drift.position if moving else None)
-        for _ in range(cfg.fluid_substeps):
-            self.wind.step(cfg.fluid_dt)
+        if self._graph is not None:
+            wp.capture_launch(self._graph)
+        elif self._use_graph and self._steps > 0:
+            with wp.ScopedCapture(device=self.device) as capture:
+                self._fluid_steps()
+            self._graph = capture.graph
+            wp.capture_launch(self._graph)
+        else:
+            self._fluid_steps()
         self._steps += 1
+
+    def _fluid_steps(self) -> None:
+        for _ in range(self.cfg.fluid_substeps):
+            self.wind.step(self.cfg.fluid_dt)
 
     def concentration(self, points) -> np.ndarray:
         """C at points (nworld,P,3) -> (nworld,P) [kg/m^3], Eq. (puff_conc_final)."""

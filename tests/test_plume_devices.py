@@ -1,0 +1,40 @@
+"""CPU and CUDA give the same plume, and the CUDA-graph replay equals eager stepping.
+Skipped where no CUDA device exists (CI); run on a GPU machine (see bench/gpu_run.sh)."""
+import numpy as np
+import pytest
+import warp as wp
+
+from gsl_mujoco.config import PlumeConfig
+from gsl_mujoco.plume.world import PlumeWorld
+from gsl_mujoco.warp_util import init_warp
+
+init_warp()
+pytestmark = pytest.mark.skipif(not wp.is_cuda_available(), reason="no CUDA device")
+
+CFG = PlumeConfig(grid=(32, 16, 16), puff_capacity=256)
+OBSTACLES = np.array([[[100.0, 60.0, 10.0, 10.0], [180.0, 40.0, 8.0, 8.0]]])
+SOURCE = np.array([[60.0, 64.0, 5.0]])
+
+
+def run(device, steps=40, **kw):
+    w = PlumeWorld(CFG, 1, device, **kw)
+    w.reset([3], SOURCE, OBSTACLES, [2], direction=[0.3])
+    for _ in range(steps):
+        w.step()
+    probe = SOURCE[:, None, :] + np.array([[[10.0, 0.0, 2.0], [30.0, 5.0, 5.0], [60.0, -5.0, 10.0]]])
+    return w.wind.velocity.numpy(), w.concentration(probe), w
+
+
+def test_cpu_and_cuda_agree():
+    u_cpu, c_cpu, _ = run("cpu")
+    u_gpu, c_gpu, _ = run("cuda")
+    np.testing.assert_allclose(u_gpu, u_cpu, atol=1e-4 * np.abs(u_cpu).max())
+    np.testing.assert_allclose(c_gpu, c_cpu, rtol=1e-3, atol=1e-9)
+
+
+def test_cuda_graph_replay_equals_eager_steps():
+    u_graph, c_graph, w = run("cuda", cuda_graph=True)
+    u_eager, c_eager, _ = run("cuda", cuda_graph=False)
+    assert w._graph is not None
+    np.testing.assert_array_equal(u_graph, u_eager)
+    np.testing.assert_array_equal(c_graph, c_eager)
