@@ -29,7 +29,8 @@ def projected_correlation(Y, A, eps_mle: float, mask=None, nonnegative: bool = F
     Y (W,N) observations, A (W,H,N) predictions a(theta), mask (W,N) bool: which samples count (N is
     then the number of True entries per world). Returns (W,H) float64; 0 where a world has no samples.
     nonnegative: score 0 where the centred correlation is negative (fitted emission scale < 0).
-    The numerator is evaluated as (Y - mean Y) . a, the same quantity without cancellation.
+    The numerator is evaluated as (Y - mean Y) . a, the same quantity without cancellation; the
+    products run in A's dtype (float32 or float64).
     """
     Y = np.asarray(Y, dtype=float)
     A = np.asarray(A)
@@ -39,10 +40,13 @@ def projected_correlation(Y, A, eps_mle: float, mask=None, nonnegative: bool = F
     n = m.sum(axis=1)                                                  # (W,)
     safe_n = np.maximum(n, 1.0)
     yc = (Y - (Y * m).sum(axis=1, keepdims=True) / safe_n[:, None]) * m
-    am = A * m[:, None, :]
-    num = np.einsum("wn,whn->wh", yc, am)
-    sa = am.sum(axis=2)
-    den = np.einsum("whn,whn->wh", am, am) - sa * sa / safe_n[:, None] + eps_mle
+    # batched products in A's precision (float32 for the cached coarse grid), sums back in float64
+    dt = A.dtype if A.dtype in (np.float32, np.float64) else np.float64
+    A = A.astype(dt, copy=False)
+    num = np.matmul(A, yc.astype(dt)[:, :, None])[..., 0].astype(float)
+    sa = np.matmul(A, m.astype(dt)[:, :, None])[..., 0].astype(float)
+    aa = np.matmul(A * A, m.astype(dt)[:, :, None])[..., 0].astype(float)
+    den = aa - sa * sa / safe_n[:, None] + eps_mle
     score = num * num / np.maximum(den, eps_mle)
     if nonnegative:
         score = np.where(num > 0.0, score, 0.0)
@@ -146,8 +150,9 @@ class MLE:
         cfg = self.cfg
         filled = np.minimum(self._count[idx], cfg.window)
         mask = np.arange(cfg.window)[None, :] < filled[:, None]
-        Y, R, U = self._y[idx], self._r[idx], self._u[idx]
-        score = projected_correlation(Y, self._a_coarse[idx], cfg.eps_mle, mask, cfg.nonnegative)
+        sel = slice(None) if idx.size == self.nworld else idx          # no copy when all worlds search
+        Y, R, U = self._y[sel], self._r[sel], self._u[sel]
+        score = projected_correlation(Y, self._a_coarse[sel], cfg.eps_mle, mask, cfg.nonnegative)
         k = min(cfg.refine_top, score.shape[1])
         top = np.argsort(-score, axis=1)[:, :k]
         centres = self.coarse_grid[top]                                    # (n,k,3)
