@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU measurements in one run, on a machine where `. .whl3/device-install` (see
 # ../shared/hooks/device-wheels) has installed Warp, MuJoCo (Warp), dm_control and ProxSuite.
-# Writes JSON and logs under $OUT (default bench/results/gpu). Card name in $OUT/gpu.txt.
+# Writes JSON and one log under $OUT (default bench/results/gpu); the card's name opens run.log.
 set -u
 OUT=${OUT:-bench/results/gpu}
 mkdir -p "$OUT"
@@ -11,18 +11,22 @@ ln -sfn ../agents gsl_mujoco/agents
 ln -sfn ../models gsl_mujoco/models
 export PYTHONUNBUFFERED=1 OMP_NUM_THREADS=2 MUJOCO_GL=egl
 G="python3 -m gsl_mujoco.cli"
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.txt"
+LOG="$OUT/run.log"
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$LOG"
 # The paper's baselines, 100 episodes each, in the background on the machine's CPU cores.
 EPIS=${EPISODES:-100}
 for cfg in "MLE+EMGR" "MLE+EMGR+PF+KL"; do
   timeout 520 $G paper --only "$cfg" --episodes "$EPIS" --batch 50 --device cuda --out "$OUT/paper" \
-    --no-progress > "$OUT/paper_$(echo "$cfg" | tr '+' '-').log" 2>&1 &
+    --no-progress >> "$LOG.paper" 2>&1 &
 done
-timeout 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py 2>&1 | tail -3 | tee "$OUT/tests.log"
+timeout 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py 2>&1 | tail -3 | tee -a "$LOG"
 GSL_VEHICLE_TEST_DEVICE=cuda timeout 150 python3 -m pytest -q -p no:cacheprovider \
-  tests/test_backend_parity.py -m "slow or not slow" 2>&1 | tail -3 | tee -a "$OUT/tests.log"
-timeout 120 $G bench plume --device cuda --json "$OUT/plume.json" > /dev/null 2> "$OUT/plume.log"
+  tests/test_backend_parity.py -m "slow or not slow" 2>&1 | tail -3 | tee -a "$LOG"
+timeout 120 $G bench plume --device cuda --json "$OUT/plume.json" > /dev/null 2>> "$LOG"
 timeout 240 $G bench rollout --device cuda --nworld 1,16,128 --drones-per-plume 1,8 --steps 40 --warmup 40 \
-  --compare 16 --json "$OUT/rollout.json" > /dev/null 2> "$OUT/rollout.log"
+  --compare 16 --json "$OUT/rollout.json" > /dev/null 2>> "$LOG"
 wait
-ls -la "$OUT" "$OUT/paper" 2>/dev/null
+tail -20 "$LOG.paper" >> "$LOG"; rm -f "$LOG.paper"
+# keep only the per-configuration JSON of the paper run (tables and figures are drawn at home)
+rm -f "$OUT/paper/tables.md" "$OUT/paper/results.json" "$OUT/paper/"*.png
+ls -la "$OUT" "$OUT/paper" | tee -a "$LOG"
