@@ -79,6 +79,10 @@ class MLEConfig:
     # Then hill-climb on the fine lattice, 3x3x3 moves until the centre is best (ours: the objective
     # is narrow near the source, so a stencil can pick the wrong neighbour at a coarse level).
     polish_steps: int = 8
+    # Search again only once this many new samples entered the window (ours: the estimate moves little
+    # in 0.5 s, while a search of the 200-sample window costs ~12 ms; the first valid estimate is
+    # searched at once). 1 searches at every new sample.
+    refresh_every: int = 5
     # Grünwald-Letnikov order alpha of Eq. (gl_weights), in [-0.9, 0] (paper); the default is the one
     # stored by `gsl tune-alpha` in gsl_mujoco/estimation/alpha.json (see stored_alpha()).
     alpha: float = field(default_factory=lambda: stored_alpha()[0])
@@ -97,6 +101,7 @@ class MLEConfig:
         check_int("refine_levels", self.refine_levels, 0, 10)
         check_int("refine_top", self.refine_top, 1, 1000)
         check_int("polish_steps", self.polish_steps, 0, 1000)
+        check_int("refresh_every", self.refresh_every, 1, 100000)
         check_range("alpha", self.alpha, -0.9, 0.0)
         check_int("wind_history", self.wind_history, 1, 100000)
 

@@ -79,7 +79,7 @@ class MLE:
         self._u = np.zeros((W, N, 3))
         self._a_coarse = np.zeros((W, Hc, N), dtype=np.float32)      # forward model, cached per slot
         self._count = np.zeros(W, dtype=np.int64)                    # samples added since reset
-        self._dirty = np.zeros(W, dtype=bool)
+        self._dirty = np.zeros(W, dtype=np.int64)                  # samples since the last search
         self.theta = np.tile(self.bounds.mean(axis=1), (W, 1))
         self.valid = np.zeros(W, dtype=bool)
 
@@ -95,7 +95,7 @@ class MLE:
         for buf in (self._y, self._r, self._u, self._a_coarse):
             buf[idx] = 0.0
         self._count[idx] = 0
-        self._dirty[idx] = False
+        self._dirty[idx] = 0
         self.theta[idx] = self.bounds.mean(axis=1)
         self.valid[idx] = False
 
@@ -115,7 +115,7 @@ class MLE:
         grid = np.broadcast_to(self.coarse_grid, (idx.size,) + self.coarse_grid.shape)
         self._a_coarse[idx, :, slot] = self.forward.predict(r[idx, None, :], u[idx], grid)[:, :, 0]
         self._count[idx] += 1
-        self._dirty[idx] = True
+        self._dirty[idx] += 1
 
     def window(self) -> dict:
         """The window in time order (oldest first, left-aligned): 'y' (W,N), 'r' (W,N,3),
@@ -135,14 +135,17 @@ class MLE:
         return ((self._y - s.bias > s.detection_threshold) & in_window).sum(axis=1)
 
     def estimate(self) -> tuple:
-        """-> (theta (W,3) [m], valid (W,) bool). Worlds without new samples keep their estimate;
-        valid is False while a window holds fewer than min_detections detections (theta then stays
-        at the last valid estimate, or the centre of the bounds)."""
+        """-> (theta (W,3) [m], valid (W,) bool). A world searches again once cfg.refresh_every new
+        samples arrived (at once for its first valid estimate), else keeps its estimate; valid is
+        False while a window holds fewer than min_detections detections (theta then stays at the
+        last valid estimate, or the centre of the bounds)."""
+        was_valid = self.valid
         self.valid = self.detections() >= self.cfg.min_detections
-        idx = np.flatnonzero(self.valid & self._dirty)
+        due = (self._dirty >= self.cfg.refresh_every) | (self.valid & ~was_valid & (self._dirty > 0))
+        idx = np.flatnonzero(self.valid & due)
         if idx.size:
             self.theta[idx] = self._search(idx)
-            self._dirty[idx] = False
+            self._dirty[idx] = 0
         return self.theta.copy(), self.valid.copy()
 
     def _search(self, idx: np.ndarray) -> np.ndarray:
