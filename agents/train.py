@@ -44,6 +44,9 @@ class TrainSettings:
     log_every: int = 1_000             # transitions between TensorBoard scalar writes
     init_from: str | None = None       # checkpoint to start from (curriculum: the previous stage)
     label: str = ""                    # e.g. "stage1"
+    # Behaviour-cloning warm start on the EMGR hint before the first SAC update (ours, not in the
+    # paper; 0 disables it; skipped when starting from a checkpoint): see warm_start_on_hint.
+    bc_steps: int = 0
     sac: dict = field(default_factory=dict)   # overrides of SACConfig fields
 
     def __post_init__(self):
@@ -62,6 +65,28 @@ def atomic_write_json(path: Path, data: dict) -> None:
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+def warm_start_on_hint(agent: SACAgent, states: np.ndarray, steps: int, lr: float = 1e-3,
+                       batch: int = 256, seed: int = 0) -> float:
+    """Fit the actor's mean action tanh(mu(s)) to the planner's hint v~emgr of Eq. (emgr_hint)
+    (state entries 8:11), so that the untrained policy agrees with the EMGR planner instead of
+    pulling against it; SAC then improves on that (ours, not in the paper). Returns the final MSE."""
+    from gsl_mujoco.state import STATE_NAMES
+
+    i = STATE_NAMES.index("v_emgr_x")
+    obs = torch.as_tensor(states, dtype=torch.float32, device=agent.device)
+    target = obs[:, i:i + 3].clamp(-0.999, 0.999)
+    opt = torch.optim.Adam(agent.actor.parameters(), lr=lr)
+    g = torch.Generator().manual_seed(seed)
+    loss = torch.zeros(())
+    for _ in range(steps):
+        idx = torch.randint(0, len(obs), (min(batch, len(obs)),), generator=g).to(agent.device)
+        loss = ((agent.actor.deterministic(obs[idx]) - target[idx]) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return float(loss)
 
 
 def hardware() -> dict:
@@ -208,6 +233,11 @@ class Trainer:
             self.progress["env_steps"] = self.progress.get("env_steps", 0) + n
             bar.update(kept)
 
+            if (s.bc_steps and not s.init_from and not self.progress.get("bc_done")
+                    and len(self.buffer) >= self.cfg.learning_starts):
+                states = self.buffer.data["obs"][: len(self.buffer)]
+                self.progress["bc_mse"] = warm_start_on_hint(agent, states, s.bc_steps, seed=s.seed)
+                self.progress["bc_done"] = True
             if len(self.buffer) >= self.cfg.learning_starts:
                 update_debt += kept * self.cfg.updates_per_step
                 while update_debt >= 1.0:
@@ -225,6 +255,9 @@ class Trainer:
                 result = self.evaluate(agent, s.eval_episodes)
                 result["steps"] = step
                 self.progress["evaluations"].append(result)
+                best = max((e.get("success_rate", -1) for e in self.progress["evaluations"][:-1]), default=-1)
+                if result.get("success_rate", -1) >= best:
+                    self.export_policy(self.out / "policy_best.pt")
                 for k, v in result.items():
                     if isinstance(v, (int, float)) and k != "steps":
                         writer.add_scalar(f"eval/{k}", v, step)

@@ -65,3 +65,16 @@ def test_curriculum_init_copies_previous_policy(tmp_path):
     obs = np.zeros((1, 3), dtype=np.float32)
     assert np.allclose(second.agent.act(obs, deterministic=True), first.agent.act(obs, deterministic=True))
     assert len(second.buffer) == 0
+
+
+def test_warm_start_fits_the_emgr_hint():
+    from gsl_mujoco.agents.sac import SACAgent
+    from gsl_mujoco.agents.train import warm_start_on_hint
+    from gsl_mujoco.config import SACConfig
+
+    agent = SACAgent(15, 3, SACConfig(hidden=(64, 64)))
+    states = np.random.default_rng(0).uniform(0, 1, (2000, 15)).astype(np.float32)
+    states[:, 8:11] = np.random.default_rng(1).uniform(-0.9, 0.9, (2000, 3))
+    mse = warm_start_on_hint(agent, states, steps=600)
+    pred = agent.act(states[:200], deterministic=True)
+    assert mse < 0.02 and np.mean((pred - states[:200, 8:11]) ** 2) < 0.02

@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--updates-per-step", type=float, default=None,
                         help="override SACConfig.updates_per_step (gradient updates per stored transition)")
     parser.add_argument("--hidden", type=int, default=None, help="override the hidden width of both layers")
+    parser.add_argument("--bc-steps", type=int, default=2000,
+                        help="behaviour-cloning steps on the EMGR hint before SAC (ours; 0: off; not with --init-from)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (Warp and numpy use the rest)")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -44,7 +46,7 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
                              ("hidden", (args.hidden, args.hidden) if args.hidden else None)) if v is not None}
     settings = TrainSettings(out=str(out), total_steps=args.total_steps, seed=args.seed, device=args.device,
                              eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                             checkpoint_every=args.checkpoint_every, label=name,
+                             checkpoint_every=args.checkpoint_every, label=name, bc_steps=args.bc_steps,
                              init_from=str(init_from) if init_from else None, sac=sac)
 
     def make_env(seed):
