@@ -50,41 +50,40 @@ def cumulative_success(records: list, horizon: int) -> np.ndarray:
 
 
 def plot_figures(results: dict, out: Path, horizon: int) -> list:
+    """Fig. 3 (median distance with interquartile bands) and Fig. 4 (cumulative success) as PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     steps = np.arange(1, horizon + 1)
-    paths = []
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    for label, res in results.items():
-        d = distance_curves(res["records"], horizon)
-        if len(d) == 0:
-            continue
-        q25, q50, q75 = np.nanpercentile(d, [25, 50, 75], axis=0)
-        ax.plot(steps, q50, label=label)
-        ax.fill_between(steps, q25, q75, alpha=0.2)
-    ax.axhline(5.0, color="k", ls="--", lw=0.8, label="$d_{conv}$ = 5 m")
-    ax.set(xlabel="tracking step", ylabel="distance to source [m]", yscale="log",
-           title="Median distance to source (IQR bands)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out / "fig3_distance.png")
-    fig.savefig(paths[-1], dpi=150)
-    plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    for label, res in results.items():
-        ax.plot(steps, 100 * cumulative_success(res["records"], horizon), label=label)
-    ax.set(xlabel="tracking step", ylabel="cumulative success [%]", ylim=(0, 100),
-           title="Cumulative success rate")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out / "fig4_success.png")
-    fig.savefig(paths[-1], dpi=150)
-    plt.close(fig)
-    return paths
+    def figure(name: str, draw, **axes) -> Path:
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        for label, res in results.items():
+            draw(ax, label, res["records"])
+        ax.set(xlabel="tracking step", **axes)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=150)
+        plt.close(fig)
+        return out / name
+
+    def distance(ax, label, records):
+        d = distance_curves(records, horizon)
+        if len(d):
+            q25, q50, q75 = np.nanpercentile(d, [25, 50, 75], axis=0)
+            ax.plot(steps, q50, label=label)
+            ax.fill_between(steps, q25, q75, alpha=0.2)
+
+    def success(ax, label, records):
+        ax.plot(steps, 100 * cumulative_success(records, horizon), label=label)
+
+    fig3 = figure("fig3_distance.png", distance, ylabel="distance to source [m]", yscale="log",
+                  title="Median distance to source (IQR bands), d_conv = 5 m")
+    fig4 = figure("fig4_success.png", success, ylabel="cumulative success [%]", ylim=(0, 100),
+                  title="Cumulative success rate")
+    return [fig3, fig4]
 
 
 def markdown_tables(results: dict, baseline_stage: int) -> str:

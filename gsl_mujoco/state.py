@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import StateConfig
+from .config._validate import check_array
 
 __all__ = ["STATE_NAMES", "STATE_LOW", "STATE_HIGH", "STATE_DIM", "emgr_hint", "zeta_feature", "build_state"]
 
@@ -16,15 +17,6 @@ STATE_NAMES = ("r_x", "r_y", "r_z", "u_x", "u_y", "u_z", "c", "c_det",
 STATE_DIM = len(STATE_NAMES)
 STATE_LOW = np.array([0.0] * 8 + [-1.0] * 3 + [0.0] * 4, dtype=np.float32)
 STATE_HIGH = np.ones(STATE_DIM, dtype=np.float32)
-
-
-def _arr(name: str, x, shape: tuple) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if a.shape != shape:
-        raise ValueError(f"{name} has shape {a.shape}, expected {shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} holds non-finite values; only finite values are allowed")
-    return a
 
 
 def emgr_hint(v_emgr, d_kl, cfg: StateConfig = StateConfig()) -> np.ndarray:
@@ -56,19 +48,19 @@ def build_state(r, wind, c_tilde, c_det, v_emgr, d_kl, entropy, n_void, inv_trac
     if int(n_particles) < 2:
         raise ValueError(f"n_particles = {n_particles!r} must be >= 2 (H_max = ln n_particles)")
     vec, sca = (n, 3), (n,)
-    r = _arr("r", r, vec)
-    wind = _arr("wind", wind, vec)
-    d_kl = _arr("d_kl", d_kl, sca)
+    r = check_array("r", r, vec)
+    wind = check_array("wind", wind, vec)
+    d_kl = check_array("d_kl", d_kl, sca)
     s = np.empty((n, STATE_DIM), dtype=np.float64)
     s[:, 0:3] = np.clip(r / np.asarray(domain, dtype=float), 0.0, 1.0)
     s[:, 3:6] = np.clip(wind / cfg.u_max_w, -1.0, 1.0) * 0.5 + 0.5
-    s[:, 6] = np.clip(_arr("c_tilde", c_tilde, sca), 0.0, 1.0)
-    s[:, 7] = (_arr("c_det", c_det, sca) > 0).astype(float)
-    s[:, 8:11] = emgr_hint(_arr("v_emgr", v_emgr, vec), d_kl, cfg)
+    s[:, 6] = np.clip(check_array("c_tilde", c_tilde, sca), 0.0, 1.0)
+    s[:, 7] = (check_array("c_det", c_det, sca) > 0).astype(float)
+    s[:, 8:11] = emgr_hint(check_array("v_emgr", v_emgr, vec), d_kl, cfg)
     s[:, 11] = np.clip(d_kl / cfg.d_max, 0.0, 1.0)
-    s[:, 12] = np.clip(_arr("entropy", entropy, sca) / np.log(int(n_particles)), 0.0, 1.0)
-    s[:, 13] = np.clip(_arr("n_void", n_void, sca) / cfg.n_max, 0.0, 1.0)
-    inv_trace = _arr("inv_trace", inv_trace, sca)
+    s[:, 12] = np.clip(check_array("entropy", entropy, sca) / np.log(int(n_particles)), 0.0, 1.0)
+    s[:, 13] = np.clip(check_array("n_void", n_void, sca) / cfg.n_max, 0.0, 1.0)
+    inv_trace = check_array("inv_trace", inv_trace, sca)
     if np.any(inv_trace < 0):
         raise ValueError(f"inv_trace holds negative values (min {inv_trace.min()!r}); 1 / (tr W + eps_W) > 0")
     s[:, 14] = zeta_feature(inv_trace, cfg)

@@ -57,3 +57,17 @@ def check_vector(field: str, value: Any, length: int) -> None:
         raise ConfigError(f"{field} = {_fmt(value)} must have {length} entries, not {n}")
     for i, v in enumerate(value):
         check_range(f"{field}[{i}]", v)
+
+
+def check_array(name: str, value, shape: tuple, dtype=float, finite: bool = True):
+    """`value` as a numpy array of `shape` (None: any size on that axis), else a ConfigError that
+    names it, its shape and the one expected; non-finite entries are refused unless finite=False."""
+    import numpy as np
+
+    a = np.asarray(value, dtype=dtype)
+    if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+        raise ConfigError(f"{name} has shape {a.shape}, expected {want}")
+    if finite and not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} holds non-finite values (nan or inf); only finite values are allowed")
+    return a

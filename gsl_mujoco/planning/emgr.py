@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import EMGRConfig
+from ..config._validate import check_array
 
 __all__ = ["sensitivity", "planning_sensitivity", "local_gramian", "singular_values",
            "candidate_directions", "ObservabilityGramian", "EMGRPlanner"]
@@ -19,14 +20,8 @@ _BASIS = np.eye(3)
 
 
 def _vectors(name: str, x, nworld: int | None = None) -> np.ndarray:
-    """x as float64 (W, 3); ValueError naming the argument otherwise."""
-    a = np.asarray(x, dtype=float)
-    if a.ndim != 2 or a.shape[1] != 3 or (nworld is not None and a.shape[0] != nworld):
-        want = "(W, 3)" if nworld is None else f"({nworld}, 3)"
-        raise ValueError(f"{name} has shape {a.shape}, expected {want}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} holds non-finite values; only finite positions are allowed")
-    return a
+    """x as float64 (W, 3), finite; else a ConfigError (a ValueError) naming the argument."""
+    return check_array(name, x, (nworld, 3))
 
 
 def sensitivity(conc_fn, r, theta, eps: float) -> np.ndarray:

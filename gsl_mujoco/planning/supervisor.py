@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import SupervisorConfig
+from ..config._validate import check_array
 
 __all__ = ["Supervisor", "sigmoid"]
 
@@ -12,15 +13,6 @@ __all__ = ["Supervisor", "sigmoid"]
 def sigmoid(x):
     """Logistic sigmoid 1 / (1 + e^-x), overflow-free."""
     return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(x, dtype=float)))
-
-
-def _array(name: str, x, shape: tuple) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if a.shape != shape:
-        raise ValueError(f"{name} has shape {a.shape}, expected {shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} holds non-finite values; only finite values are allowed")
-    return a
 
 
 class Supervisor:
@@ -55,13 +47,13 @@ class Supervisor:
         omega_fuse = max(sigma((|theta_mle - theta_pf| - d_sigma) / sigma_scale), omega_kl) where the PF is
         active, 0 (theta_hat = theta_mle) where it is not; there theta_pf and d_kl are not read (may be nan)."""
         n = self.nworld
-        mle = _array("theta_mle", theta_mle, (n, 3))
+        mle = check_array("theta_mle", theta_mle, (n, 3))
         active = np.asarray(pf_active, dtype=bool).reshape(n)
         pf = np.asarray(theta_pf, dtype=float)
         d = np.asarray(d_kl, dtype=float)
         if pf.shape != (n, 3) or d.shape != (n,):
             raise ValueError(f"theta_pf {pf.shape} and d_kl {d.shape} must be ({n}, 3) and ({n},)")
-        pf = _array("theta_pf", np.where(active[:, None], pf, mle), (n, 3))
+        pf = check_array("theta_pf", np.where(active[:, None], pf, mle), (n, 3))
         gap = np.linalg.norm(mle - pf, axis=1)
         w = np.maximum(sigmoid((gap - self.cfg.d_sigma) / self.cfg.sigma_scale),
                        self.kl_weight(np.where(active, d, 0.0)))
@@ -71,18 +63,18 @@ class Supervisor:
     # --- the handover signals ---
     def kl_weight(self, d_kl) -> np.ndarray:
         """omega_kl = 1 - exp(-[kappa_kl D_KL - b_kl]^+), Eq. (w_kl); d_kl (W,) finite (0 where none yet)."""
-        d = _array("d_kl", d_kl, (self.nworld,))
+        d = check_array("d_kl", d_kl, (self.nworld,))
         return 1.0 - np.exp(-np.maximum(self.cfg.kappa_kl * d - self.cfg.b_kl, 0.0))
 
     def proximity_weight(self, r, theta_hat) -> np.ndarray:
         """omega_prox = 1 - [(|r - theta_hat| - d_0) / (d_1 - d_0)]_0^1, Eq. (w_prox)."""
         n, cfg = self.nworld, self.cfg
-        dist = np.linalg.norm(_array("r", r, (n, 3)) - _array("theta_hat", theta_hat, (n, 3)), axis=1)
+        dist = np.linalg.norm(check_array("r", r, (n, 3)) - check_array("theta_hat", theta_hat, (n, 3)), axis=1)
         return 1.0 - np.clip((dist - cfg.d_0) / (cfg.d_1 - cfg.d_0), 0.0, 1.0)
 
     def void_weight(self, n_void) -> np.ndarray:
         """omega_void = [(n_void - n_0) / (n_1 - n_0)]_0^1, Eq. (w_void)."""
-        n = _array("n_void", n_void, (self.nworld,))
+        n = check_array("n_void", n_void, (self.nworld,))
         return np.clip((n - self.cfg.n_0) / (self.cfg.n_1 - self.cfg.n_0), 0.0, 1.0)
 
     def action_weight(self, r, theta_hat, d_kl, n_void) -> np.ndarray:

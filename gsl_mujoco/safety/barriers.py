@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import ConfigError, RCBFConfig
+from ..config._validate import check_array
 
-__all__ = ["barriers", "barrier_values", "margins", "num_barriers", "check_inputs", "array_of"]
+__all__ = ["barriers", "barrier_values", "margins", "num_barriers", "check_inputs"]
 
 _TINY = 1e-12   # |r - c| below this has no direction; the gradient falls back to +z (ours)
 
@@ -29,22 +30,11 @@ def margins(num_obstacles: int, cfg: RCBFConfig) -> np.ndarray:
     return m
 
 
-def array_of(name: str, value, shape: tuple, dtype=np.float64, finite: bool = True) -> np.ndarray:
-    """``value`` as an array of ``shape`` (None: any size on that axis), or a ConfigError naming it."""
-    a = np.asarray(value, dtype=dtype)
-    if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
-        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
-        raise ConfigError(f"{name} has shape {a.shape}, expected {want}")
-    if finite and not np.all(np.isfinite(a)):
-        raise ConfigError(f"{name} holds non-finite values (nan or inf)")
-    return a
-
-
 def check_inputs(r, obstacles, counts, nworld: int | None = None, max_obstacles: int | None = None):
     """Validated float64 r (W,3), obstacles (W,K,4) and int counts (W,); messages name the field."""
-    r = array_of("r", r, (nworld, 3))
+    r = check_array("r", r, (nworld, 3))
     w = r.shape[0]
-    obstacles = array_of("obstacles", obstacles, (w, None, 4), finite=False)
+    obstacles = check_array("obstacles", obstacles, (w, None, 4), finite=False)
     k = obstacles.shape[1]
     if max_obstacles is not None and k > max_obstacles:
         raise ConfigError(f"obstacles has {k} slots per world, more than max_obstacles = {max_obstacles}")
@@ -53,7 +43,7 @@ def check_inputs(r, obstacles, counts, nworld: int | None = None, max_obstacles:
         counts_in.dtype.kind == "f" and np.all(np.isfinite(counts_in)) and np.all(counts_in % 1 == 0))
     if not integral:
         raise ConfigError(f"counts = {counts_in!r} must hold integers")
-    counts = array_of("counts", counts_in, (w,), dtype=np.int64)
+    counts = check_array("counts", counts_in, (w,), dtype=np.int64)
     if np.any((counts < 0) | (counts > k)):
         raise ConfigError(f"counts = {counts.tolist()} must lie in [0, {k}] (the obstacle slots)")
     used = np.arange(k)[None, :] < counts[:, None]

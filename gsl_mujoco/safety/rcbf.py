@@ -18,7 +18,8 @@ import numpy as np
 import proxsuite
 
 from ..config import RCBFConfig
-from .barriers import array_of, barrier_values, check_inputs, margins, num_barriers
+from ..config._validate import check_array
+from .barriers import barrier_values, check_inputs, margins, num_barriers
 
 __all__ = ["RCBF", "closed_form_single", "qp_rows"]
 
@@ -125,7 +126,7 @@ class RCBF:
         """
         cfg, w = self.cfg, self.nworld
         r, obstacles, counts = check_inputs(r, obstacles, counts, w, cfg.max_obstacles)
-        u_blend = array_of("u_blend", u_blend, (w, 3))
+        u_blend = check_array("u_blend", u_blend, (w, 3))
         if obstacles.shape[1] < cfg.max_obstacles:   # unused slots are masked by counts
             padded = np.zeros((w, cfg.max_obstacles, 4))
             padded[:, :obstacles.shape[1]] = obstacles

@@ -12,19 +12,15 @@ import mujoco
 import numpy as np
 
 from ..config import ConfigError, VehicleConfig
+from ..config._validate import check_array
 
 ROTORS = ("rotor0", "rotor1", "rotor2", "rotor3")
 THRUSTS = ("thrust0", "thrust1", "thrust2", "thrust3")
 
 
 def check_batch(name: str, value, nworld: int, width: int = 3) -> np.ndarray:
-    """`value` as float64 (nworld, width), finite; else ValueError naming the argument."""
-    a = np.asarray(value, dtype=np.float64)
-    if a.shape != (nworld, width):
-        raise ValueError(f"{name} has shape {a.shape}, expected ({nworld}, {width}) (nworld, {width})")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} = {a.tolist()} has non-finite entries")
-    return a
+    """`value` as float64 (nworld, width), finite; else a ConfigError (a ValueError) naming it."""
+    return check_array(name, value, (nworld, width), np.float64)
 
 
 def world_indices(worlds, nworld: int) -> np.ndarray:
