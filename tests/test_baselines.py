@@ -1,0 +1,33 @@
+"""A full baseline mission (Phase 0 search, then MLE + EMGR through the RCBF) finds the source."""
+import numpy as np
+
+from gsl_mujoco.agents.evaluate import summarize
+from gsl_mujoco.mission import Mission
+
+
+def test_emgr_baseline_flies_an_easy_stage1_episode_to_success():
+    # seed 2: the source lies ~70 m from the spawn; measured: success after 402 steps, 258 tracking
+    m = Mission("stage1", nplume=1, method="emgr", seeds=[2], autoreset=False)
+    m.reset()
+    phases, clearance = [], []
+    while not m.all_done:
+        _, _, term, trunc, info = m.step(np.zeros((1, 3)))
+        phases.append(int(info["phase"][0]))
+        clearance.append(float(info["clearance"][0]))
+    assert m.outcome[0] == "success" and m.distance_to_source()[0] < 5.0
+    assert phases[0] == 0 and phases[-1] == 1            # searched first, then tracked
+    assert min(clearance) > 0.0                           # never inside an obstacle
+    assert len(phases) < 1000
+
+
+def test_summary_of_records_matches_hand_counts():
+    recs = [{"outcome": o, "final_distance": d, "steps": s, "total_steps": s + 10, "detected": s > 0,
+             "rcbf_active_steps": a, "max_correction": c, "min_barrier": h, "violations": 0}
+            for o, d, s, a, c, h in [("success", 4.0, 100, 10, 1.0, 3.0), ("timeout", 40.0, 2000, 0, 0.0, 9.0),
+                                     ("success", 4.5, 300, 30, 2.5, 2.6), ("collision", 20.0, 50, 50, 7.0, -0.1)]]
+    s = summarize(recs)
+    assert s["success_rate"] == 0.5 and s["collision_rate"] == 0.25 and s["episodes"] == 4
+    assert s["median_final_distance"] == np.median([4.0, 40.0, 4.5, 20.0])
+    assert s["median_steps"] == 200.0
+    assert s["rcbf_active_fraction"] == 90 / 2450
+    assert s["max_correction"] == 7.0 and s["min_barrier"] == -0.1
