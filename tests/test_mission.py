@@ -110,3 +110,22 @@ def test_vector_env_is_reproducible_per_seed():
 
     np.testing.assert_array_equal(run(7), run(7))
     assert not np.allclose(run(7), run(8))
+
+
+def test_two_worker_processes_give_the_same_rollout_as_one():
+    actions = np.random.default_rng(3).uniform(-1, 1, (8, 4, 3))
+
+    def run(workers):
+        env = GSLVectorEnv("stage1", num_plumes=2, drones_per_plume=2, seed=5, workers=workers, plume_cfg=FAST_PLUME)
+        out = [env.reset(seed=5)[0]]
+        rewards = []
+        for a in actions:
+            obs, rew, *_ = env.step(a)
+            out.append(obs)
+            rewards.append(rew)
+        env.close()
+        return np.array(out), np.array(rewards)
+
+    (o1, r1), (o2, r2) = run(1), run(2)
+    np.testing.assert_array_equal(o1, o2)
+    np.testing.assert_array_equal(r1, r2)

@@ -21,6 +21,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--vehicle", choices=("kinematic", "quadrotor"), default="kinematic")
     parser.add_argument("--compare", type=int, default=16,
                         help="worlds for the batched-vs-separate comparison (0: skip)")
+    parser.add_argument("--workers", default="1,2",
+                        help="process counts to compare on the vector env (8 plume worlds x 8 drones; '' skips)")
 
 
 def policy_forward(device: str, nworld: int):
@@ -73,6 +75,27 @@ def separate_vs_batched(args, n: int) -> dict:
             "speedup": batched / separate, "target_speedup": 8}
 
 
+def workers_comparison(args, counts: list, plumes: int = 8, dpp: int = 8) -> list:
+    """Agent steps/s of GSLVectorEnv with its plume worlds split over 1, 2, ... processes."""
+    from gsl_mujoco.envs.vector import GSLVectorEnv
+
+    out = []
+    for workers in counts:
+        env = GSLVectorEnv(f"stage{args.stage}", num_plumes=plumes, drones_per_plume=dpp, vehicle=args.vehicle,
+                           device=args.device, seed=0, workers=workers)
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        for _ in range(args.warmup):
+            env.step(rng.uniform(-1, 1, (env.num_envs, 3)))
+        t0 = time.perf_counter()
+        for _ in range(args.steps):
+            env.step(rng.uniform(-1, 1, (env.num_envs, 3)))
+        out.append({"workers": workers, "plume_worlds": plumes, "drones_per_plume": dpp,
+                    "agent_steps_per_s": args.steps * env.num_envs / (time.perf_counter() - t0)})
+        env.close()
+    return out
+
+
 def run(args) -> dict:
     from gsl_mujoco.mission import Mission
     from gsl_mujoco.warp_util import resolve_device
@@ -95,4 +118,6 @@ def run(args) -> dict:
             out["runs"].append(res)
     if args.compare:
         out["batched_vs_separate"] = separate_vs_batched(args, args.compare)
+    if args.workers:
+        out["workers"] = workers_comparison(args, int_list(args.workers))
     return out

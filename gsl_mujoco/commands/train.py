@@ -23,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", choices=("kinematic", "quadrotor"), default="kinematic")
     parser.add_argument("--plumes", type=int, default=4, help="plume worlds simulated at once")
     parser.add_argument("--drones-per-plume", type=int, default=4, help="drones sharing each plume world")
+    parser.add_argument("--workers", type=int, default=1, help="processes stepping the plume worlds")
     parser.add_argument("--eval-every", type=int, default=50_000)
     parser.add_argument("--eval-episodes", type=int, default=8)
     parser.add_argument("--checkpoint-every", type=int, default=10_000)
@@ -51,7 +52,7 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
 
     def make_env(seed):
         return GSLVectorEnv(name, num_plumes=args.plumes, drones_per_plume=args.drones_per_plume,
-                            vehicle=args.vehicle, device=args.device, seed=seed)
+                            vehicle=args.vehicle, device=args.device, seed=seed, workers=args.workers)
 
     def evaluate(agent, episodes):
         policy = lambda obs: agent.act(obs, deterministic=True)

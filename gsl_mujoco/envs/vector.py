@@ -14,26 +14,34 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..mission import Mission
+from .workers import MissionWorkers, plume_seeds
 from ..state import STATE_HIGH, STATE_LOW
 
 
 class GSLVectorEnv(VectorEnv):
     """`num_plumes` plume worlds x `drones_per_plume` drones = num_envs sub-environments
-    (``num_envs``, as gymnasium.make_vec passes it, sets num_plumes = num_envs / drones_per_plume)."""
+    (``num_envs``, as gymnasium.make_vec passes it, sets num_plumes = num_envs / drones_per_plume).
+    ``workers`` > 1 steps blocks of plume worlds in that many processes (same results)."""
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, stage: str = "stage1", num_plumes: int = 1, drones_per_plume: int = 1,
                  vehicle: str = "kinematic", device: str = "cpu", method: str = "sac", seed: int = 0,
-                 plume_period: int | None = None, num_envs: int | None = None, **mission_kwargs):
+                 plume_period: int | None = None, num_envs: int | None = None, workers: int = 1,
+                 **mission_kwargs):
         if num_envs is not None:
             if num_envs % drones_per_plume:
                 raise ValueError(f"num_envs = {num_envs} is not a multiple of drones_per_plume = {drones_per_plume}")
             num_plumes = num_envs // drones_per_plume
-        self.mission = Mission(stage, nplume=num_plumes, drones_per_plume=drones_per_plume, vehicle=vehicle,
-                               device=device, method=method, seed=seed, autoreset=True,
-                               plume_period=plume_period, **mission_kwargs)
+        kwargs = dict(stage=stage, drones_per_plume=drones_per_plume, vehicle=vehicle, device=device,
+                      method=method, autoreset=True, plume_period=plume_period, **mission_kwargs)
+        # Per-plume seeds derived from `seed` alike for one process and for `workers` processes.
+        if workers > 1:
+            self.mission = MissionWorkers(workers, num_plumes, seed, **kwargs)
+        else:
+            self.mission = Mission(nplume=num_plumes, seeds=plume_seeds(seed, num_plumes), **kwargs)
         self.num_envs = self.mission.nworld
+        self.num_plumes = num_plumes
         self.single_observation_space = gym.spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -41,7 +49,7 @@ class GSLVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
-            self.mission.reseed(int(seed))
+            self.mission.reseed(seeds=plume_seeds(int(seed), self.num_plumes))
             self.action_space.seed(int(seed))
         obs = self.mission.reset()
         return obs, {}
@@ -52,3 +60,7 @@ class GSLVectorEnv(VectorEnv):
         info["_final_obs"] = ended
         info["_outcome"] = ended
         return obs, reward.astype(np.float64), terminated, truncated, info
+
+    def close(self, **kwargs):
+        if isinstance(self.mission, MissionWorkers):
+            self.mission.close()
