@@ -244,21 +244,25 @@ class SACAgent:
         critic_loss.backward()
         self.critic_opt.step()
 
-        # Actor: minimise E[eta log pi(a|s) - min_j Q_j(s, a)], a reparameterised (Eq. sac_objective).
-        a_new, logp = self.actor.sample(obs, self.generator)
-        q_new = torch.minimum(self.q1(obs, a_new), self.q2(obs, a_new))
-        actor_loss = (self._eta() * logp - q_new).mean()
-        self.actor_opt.zero_grad()
-        actor_loss.backward()   # also leaves gradients on the critics; critic_opt.zero_grad clears them
-        self.actor_opt.step()
+        # Actor and temperature wait cfg.critic_warmup updates (the critics first evaluate the policy).
+        actor_loss = eta_loss = torch.zeros(())
+        logp = torch.zeros(1)
+        if self.n_updates >= cfg.critic_warmup:
+            # Actor: minimise E[eta log pi(a|s) - min_j Q_j(s, a)], a reparameterised (Eq. sac_objective).
+            a_new, logp = self.actor.sample(obs, self.generator)
+            q_new = torch.minimum(self.q1(obs, a_new), self.q2(obs, a_new))
+            actor_loss = (self._eta() * logp - q_new).mean()
+            self.actor_opt.zero_grad()
+            actor_loss.backward()   # also leaves gradients on the critics; critic_opt.zero_grad clears them
+            self.actor_opt.step()
 
-        # Temperature: move log eta so that the entropy -E[log pi] approaches H_bar, then floor it.
-        eta_loss = -(self.log_eta * (logp.detach() + self.target_entropy)).mean()
-        self.eta_opt.zero_grad()
-        eta_loss.backward()
-        self.eta_opt.step()
-        with torch.no_grad():
-            self.log_eta.clamp_(min=self.log_eta_min)
+            # Temperature: move log eta so that the entropy -E[log pi] approaches H_bar, then floor it.
+            eta_loss = -(self.log_eta * (logp.detach() + self.target_entropy)).mean()
+            self.eta_opt.zero_grad()
+            eta_loss.backward()
+            self.eta_opt.step()
+            with torch.no_grad():
+                self.log_eta.clamp_(min=self.log_eta_min)
 
         polyak_update(self.q1_target, self.q1, cfg.rho)
         polyak_update(self.q2_target, self.q2, cfg.rho)

@@ -257,3 +257,21 @@ def test_cuda_update_and_round_trip(tmp_path):
     b = sac.SACAgent(3, 2, SMALL, device="cuda", seed=5)
     b.load(tmp_path / "ck.pt")
     np.testing.assert_array_equal(a.act(np.ones((2, 3))), b.act(np.ones((2, 3))))
+
+
+def test_critic_warmup_keeps_the_actor_and_temperature_still():
+    agent = sac.SACAgent(4, 2, SACConfig(hidden=(16, 16), batch_size=8, critic_warmup=3), seed=0)
+    buf = sac.ReplayBuffer(4, 2, 64, seed=0)
+    rng = np.random.default_rng(0)
+    buf.add(rng.normal(size=(32, 4)), rng.uniform(-1, 1, (32, 2)), rng.normal(size=32), rng.normal(size=(32, 4)),
+            np.zeros(32), np.zeros(32))
+    actor0 = [p.detach().clone() for p in agent.actor.parameters()]
+    q0 = [p.detach().clone() for p in agent.q1.parameters()]
+    eta0 = agent.eta
+    for _ in range(3):
+        agent.update(buf.sample(8))
+    assert all(torch.equal(a, b) for a, b in zip(actor0, agent.actor.parameters()))
+    assert agent.eta == eta0
+    assert not all(torch.equal(a, b) for a, b in zip(q0, agent.q1.parameters()))
+    agent.update(buf.sample(8))                          # the 4th update moves the actor
+    assert not all(torch.equal(a, b) for a, b in zip(actor0, agent.actor.parameters()))

@@ -31,6 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--updates-per-step", type=float, default=None,
                         help="override SACConfig.updates_per_step (gradient updates per stored transition)")
     parser.add_argument("--hidden", type=int, default=None, help="override the hidden width of both layers")
+    parser.add_argument("--critic-warmup", type=int, default=None,
+                        help="override SACConfig.critic_warmup (updates before the actor moves)")
     parser.add_argument("--bc-steps", type=int, default=2000,
                         help="behaviour-cloning steps on the EMGR hint before SAC (ours; 0: off; not with --init-from)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (Warp and numpy use the rest)")
@@ -44,7 +46,8 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
 
     name = f"stage{stage}"
     sac = {k: v for k, v in (("learning_starts", args.learning_starts), ("updates_per_step", args.updates_per_step),
-                             ("hidden", (args.hidden, args.hidden) if args.hidden else None)) if v is not None}
+                             ("hidden", (args.hidden, args.hidden) if args.hidden else None),
+                             ("critic_warmup", args.critic_warmup)) if v is not None}
     settings = TrainSettings(out=str(out), total_steps=args.total_steps, seed=args.seed, device=args.device,
                              eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                              checkpoint_every=args.checkpoint_every, label=name, bc_steps=args.bc_steps,

@@ -37,6 +37,9 @@ class SACConfig:
     log_std_min: float = -5.0         # clamp of the actor's log sigma (ours: common choice)
     log_std_max: float = 2.0          # clamp of the actor's log sigma (ours: common choice)
     huber_delta: float = 1.0          # smooth-L1 threshold of the critic loss [reward units] (ours)
+    # Updates that train the critics only, before the actor and temperature start to move (ours: a
+    # warm-started actor is kept until the critics have evaluated it; 0 = standard SAC).
+    critic_warmup: int = 0
 
     def __post_init__(self):
         if not isinstance(self.hidden, (tuple, list)) or len(self.hidden) == 0:
@@ -57,6 +60,7 @@ class SACConfig:
             raise ConfigError(f"eta_init = {self.eta_init!r} must be >= eta_min = {self.eta_min!r}")
         check_range("target_entropy_scale", self.target_entropy_scale, 0.0)
         check_range("log_std_max", self.log_std_max, -20.0, 5.0)
+        check_int("critic_warmup", self.critic_warmup, 0)
         check_range("log_std_min", self.log_std_min, -20.0, self.log_std_max, hi_open=True)
 
     def target_entropy(self, act_dim: int) -> float:
