@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import torch
 
 from gsl_mujoco.config import ConfigError, SACConfig
 
@@ -32,6 +31,8 @@ def shipped_policy_path(stage: str) -> Path:
 
 def load_actor(path, device: str = "cpu"):
     """The deterministic actor of a policy file written by Trainer.export_policy."""
+    import torch
+
     from .sac import Actor
 
     path = Path(path)
@@ -56,6 +57,8 @@ def make_policy(method: str, stage: str = "stage1", policy_file=None, seed: int 
     if method == "random":
         rng = np.random.default_rng(seed)
         return lambda obs: rng.uniform(-1.0, 1.0, size=(len(obs), 3)).astype(np.float32)
+    import torch
+
     actor = load_actor(policy_file or shipped_policy_path(stage), device)
 
     def act(obs: np.ndarray) -> np.ndarray:

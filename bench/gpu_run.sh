@@ -13,10 +13,11 @@ export PYTHONUNBUFFERED=1 OMP_NUM_THREADS=2 MUJOCO_GL=egl
 G="python3 -m gsl_mujoco.cli"
 LOG="$OUT/run.log"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$LOG"
-# The paper's baselines, 100 episodes each, in the background on the machine's CPU cores.
+# The five configurations of Table I, 100 episodes each (one batch of worlds), in parallel on the
+# machine's CPU cores (the autonomy runs on the CPU, the plume on the GPU).
 EPIS=${EPISODES:-100}
-for cfg in "MLE+EMGR" "MLE+EMGR+PF+KL"; do
-  timeout 520 $G paper --only "$cfg" --episodes "$EPIS" --batch 50 --device cuda --out "$OUT/paper" \
+for cfg in "MLE+EMGR" "MLE+EMGR+PF+KL" "Stage 1" "Stage 2" "Stage 3"; do
+  timeout ${PAPER_TIMEOUT:-480} $G paper --only "$cfg" --episodes "$EPIS" --batch "$EPIS" --device cuda --out "$OUT/paper" \
     --no-progress >> "$LOG.paper" 2>&1 &
 done
 timeout 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py 2>&1 | tail -3 | tee -a "$LOG"
