@@ -86,7 +86,7 @@ def warm_start_on_hint(agent: SACAgent, states: np.ndarray, steps: int, lr: floa
         opt.zero_grad()
         loss.backward()
         opt.step()
-    return float(loss)
+    return loss.item()
 
 
 def hardware() -> dict:
@@ -267,6 +267,7 @@ class Trainer:
                 self.save()
         bar.close()
         writer.close()
+        self.env.close()
         self.progress["wall_time_s"] = wall0 + time.perf_counter() - t0
         self.save()
         self.export_policy(self.out / "policy.pt")

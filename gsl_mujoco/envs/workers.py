@@ -17,7 +17,10 @@ def _serve(conn, kwargs: dict, seeds) -> None:
 
     mission = Mission(seeds=seeds, **kwargs)
     while True:
-        cmd, arg = conn.recv()
+        try:
+            cmd, arg = conn.recv()
+        except EOFError:          # the parent is gone: nothing more to do
+            return
         if cmd == "reset":
             conn.send(mission.reset())
         elif cmd == "step":
