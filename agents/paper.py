@@ -99,8 +99,8 @@ def markdown_tables(results: dict, baseline_stage: int) -> str:
             p1.append(f"| {label} | {s}% | {m} [{lo}, {hi}] m | {st} |")
             act, corr, h, v = PAPER_TABLE2[label]
             p2.append(f"| {label} | {act}% | {corr} | {h} m | {v} |")
-    n = next(iter(results.values()))["summary"]["episodes"] if results else 0
-    note = (f"{n} episodes per configuration, d_conv = 5 m; baselines fly stage {baseline_stage}; "
+    counts = ", ".join(f"{label} {res['summary']['episodes']}" for label, res in results.items())
+    note = (f"Episodes per configuration: {counts}; d_conv = 5 m; baselines fly stage {baseline_stage}; "
             f"steps are Phase 1 (tracking) steps; Table II is over Phase 1 steps.")
     return "\n".join(["## Table I (ours)", *t1, "", "## Table I (paper)", *p1, "", "## Table II (ours)", *t2,
                       "", "## Table II (paper)", *p2, "", note, ""])

@@ -10,6 +10,8 @@ mkdir -p "$OUT"
 ln -sfn ../agents gsl_mujoco/agents
 ln -sfn ../models gsl_mujoco/models
 export PYTHONUNBUFFERED=1 OMP_NUM_THREADS=2 MUJOCO_GL=egl
+# proxsuite installs under cmeel.prefix, found through a .pth file that PYTHONPATH entries do not run
+for d in /tmp/site/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="$PYTHONPATH:$d"; done
 G="python3 -m gsl_mujoco.cli"
 LOG="$OUT/run.log"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$LOG"
@@ -20,10 +22,12 @@ for cfg in "MLE+EMGR" "MLE+EMGR+PF+KL" "Stage 1" "Stage 2" "Stage 3"; do
   timeout ${PAPER_TIMEOUT:-480} $G paper --only "$cfg" --episodes "$EPIS" --batch "$EPIS" --device cuda --out "$OUT/paper" \
     --no-progress >> "$LOG.paper" 2>&1 &
 done
+if [ -z "${SKIP_TESTS:-}" ]; then
 timeout 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py 2>&1 | tail -3 | tee -a "$LOG"
 GSL_VEHICLE_TEST_DEVICE=cuda timeout 150 python3 -m pytest -q -p no:cacheprovider \
   tests/test_backend_parity.py -m "slow or not slow" 2>&1 | tail -3 | tee -a "$LOG"
 timeout 120 $G bench plume --device cuda --json "$OUT/plume.json" > /dev/null 2>> "$LOG"
+fi
 timeout 240 $G bench rollout --device cuda --nworld 1,16,128 --drones-per-plume 1,8 --steps 40 --warmup 40 \
   --compare 16 --json "$OUT/rollout.json" > /dev/null 2>> "$LOG"
 wait
