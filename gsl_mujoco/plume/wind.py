@@ -171,7 +171,8 @@ class WindField:
         check_range("dt", dt, 0.0, None, lo_open=True)
         cfg = self.cfg
         t0 = self._tick()
-        wp.launch(K.advect, dim=self._dim, inputs=[self.velocity, self.solid, self.h, dt, self._per],
+        wp.launch(K.advect, dim=self._dim, inputs=[self.velocity, self.solid, self.h, dt,
+                                                   int(cfg.advection_order == 2), self._per],
                   outputs=[self._scratch], device=self.device)
         advected = self._diffuse(dt) if cfg.viscosity > 0.0 else self._scratch
         t1 = self._tick()

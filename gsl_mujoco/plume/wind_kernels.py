@@ -181,17 +181,20 @@ def ou_mean_wind(seeds: wp.array(dtype=wp.int32), counter: wp.array(dtype=wp.int
 
 @wp.kernel
 def advect(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32), h: wp.vec3, dt: float,
-           per_thread: int, out: wp.array4d(dtype=wp.vec3)):
-    """Semi-Lagrangian advection of Eq. (momentum): out(x) = u(x - dt u(x - dt/2 u(x))) (RK2
-    backtrace, trilinear sampling clamped to the grid); 0 in obstacles."""
+           rk2: int, per_thread: int, out: wp.array4d(dtype=wp.vec3)):
+    """Semi-Lagrangian advection of Eq. (momentum): out(x) = u(x - dt u*) with the backtrace
+    velocity u* = u(x) (Euler, rk2 = 0) or u(x - dt/2 u(x)) (RK2, rk2 = 1); trilinear sampling
+    clamped to the grid; 0 in obstacles."""
     w, i, j, t = wp.tid()
     for n in range(per_thread):
         k = t * per_thread + n
         v = wp.vec3(0.0)
         if solid[w, i, j, k] == 0:
             x = cell_centre(i, j, k, h)
-            mid = x - (0.5 * dt) * u[w, i, j, k]
-            v = sample_vec3(u, w, x - dt * sample_vec3(u, w, mid, h), h)
+            back = u[w, i, j, k]
+            if rk2 != 0:
+                back = sample_vec3(u, w, x - (0.5 * dt) * back, h)
+            v = sample_vec3(u, w, x - dt * back, h)
         out[w, i, j, k] = v
 
 
