@@ -24,7 +24,7 @@ from .config import ConfigError, PlumeConfig, RewardConfig, TaskConfig, stage_co
 from .config._validate import check_int
 from .plume.world import PlumeWorld
 from .rewards import posterior_shift, step_reward
-from .scene import sample_episode, sample_spawn
+from .scene import build_model, sample_episode, sample_spawn
 from .sensing import Sensor
 from .timing import BlockTimer
 from .vehicle import make_vehicle
@@ -58,6 +58,8 @@ class Mission:
         self.autonomy_cfg = autonomy_cfg or AutonomyConfig(flight_band=tuple(task.flight_band), v_max=task.v_max)
         self.plume = PlumeWorld(self.plume_cfg, self.nplume, device)
         self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=0)
+        if model is None and task.vehicle == "quadrotor":     # the quadrotor flies in the MJCF scene
+            model = build_model(self.plume_cfg)
         self.vehicle = make_vehicle(task.vehicle_config(self.plume_cfg), W, model)
         self.timer = BlockTimer(profile)     # per-block seconds, for the benchmarks
         self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg, timer=self.timer)

@@ -129,3 +129,12 @@ def test_two_worker_processes_give_the_same_rollout_as_one():
     (o1, r1), (o2, r2) = run(1), run(2)
     np.testing.assert_array_equal(o1, o2)
     np.testing.assert_array_equal(r1, r2)
+
+
+def test_quadrotor_mission_builds_its_scene_and_flies():
+    m = Mission("stage1", nplume=2, vehicle="quadrotor", seed=1, autoreset=False, plume_cfg=FAST_PLUME)
+    m.reset()
+    r0 = m.vehicle.position
+    for _ in range(10):
+        m.step(np.zeros((2, 3)))                   # Phase 0: the search flies both drones
+    assert np.all(np.linalg.norm(m.vehicle.position - r0, axis=1) > 1.0)
