@@ -138,3 +138,16 @@ def test_quadrotor_mission_builds_its_scene_and_flies():
     for _ in range(10):
         m.step(np.zeros((2, 3)))                   # Phase 0: the search flies both drones
     assert np.all(np.linalg.norm(m.vehicle.position - r0, axis=1) > 1.0)
+
+
+def test_make_vec_builds_the_batched_vector_env():
+    import gymnasium
+
+    import gsl_mujoco.envs  # noqa: F401  (registers the ids)
+
+    vec = gymnasium.make_vec("gsl_mujoco/GSL-Stage1-v0", num_envs=4, vectorization_mode="vector_entry_point",
+                             drones_per_plume=2, plume_cfg=FAST_PLUME)
+    assert isinstance(vec, GSLVectorEnv) and vec.num_envs == 4 and vec.mission.nplume == 2
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (4, 15)
+    assert vec.step(vec.action_space.sample())[1].shape == (4,)

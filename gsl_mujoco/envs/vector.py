@@ -21,14 +21,16 @@ from ..state import STATE_HIGH, STATE_LOW
 class GSLVectorEnv(VectorEnv):
     """`num_plumes` plume worlds x `drones_per_plume` drones = num_envs sub-environments
     (``num_envs``, as gymnasium.make_vec passes it, sets num_plumes = num_envs / drones_per_plume).
-    ``workers`` > 1 steps blocks of plume worlds in that many processes (same results)."""
+    ``workers`` > 1 steps blocks of plume worlds in that many processes (same results).
+    ``max_episode_steps`` (passed by gymnasium.make_vec from the registration) is not needed: the
+    Mission's own budgets T_s + T_max end every episode."""
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, stage: str = "stage1", num_plumes: int = 1, drones_per_plume: int = 1,
                  vehicle: str = "kinematic", device: str = "cpu", method: str = "sac", seed: int = 0,
                  plume_period: int | None = None, num_envs: int | None = None, workers: int = 1,
-                 **mission_kwargs):
+                 max_episode_steps: int | None = None, **mission_kwargs):
         if num_envs is not None:
             if num_envs % drones_per_plume:
                 raise ValueError(f"num_envs = {num_envs} is not a multiple of drones_per_plume = {drones_per_plume}")
