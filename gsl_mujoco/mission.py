@@ -169,7 +169,9 @@ class Mission:
             raise ConfigError(f"actions has shape {actions.shape}, expected ({self.nworld}, 3)")
         live = ~self.done
         r_prev = self.vehicle.position.copy()
-        particles_prev, weights_prev = self.onboard.pf.particles.copy(), self.onboard.pf.weights.copy()
+        pf = self.onboard.pf
+        if self.onboard.use_pf:              # the posterior before this step, for R^W1 (Eq. r_emd)
+            particles_prev, weights_prev = pf.particles.copy(), pf.weights.copy()
         u_safe, safety = self.onboard.act(actions, r_prev, self.obstacles[self.plume_of],
                                           self.counts[self.plume_of])
         learn_mask = (safety["phase"] == 1) & live
@@ -204,7 +206,6 @@ class Mission:
         # R^W1 (Eq. r_emd): the PF only moves in Phase 1, so the shift is computed there only.
         delta_w1 = np.zeros(self.nworld)
         moved = np.flatnonzero(live & (phase == 1)) if self.onboard.use_pf else np.array([], int)
-        pf = self.onboard.pf
         with t("reward_w1"):
             if moved.size:
                 delta_w1[moved] = posterior_shift(particles_prev[moved], weights_prev[moved],
