@@ -167,11 +167,12 @@ class Trainer:
     def _resume(self) -> None:
         if not self.ckpt_path.is_file() or not self.progress_path.is_file():
             raise FileNotFoundError(f"--resume {self.out}: no checkpoint.pt/progress.json there to resume")
-        self.agent.load(self.ckpt_path, self.buffer)
+        ckpt = torch.load(self.ckpt_path, map_location=self.agent.device, weights_only=True)
+        self.agent.load_state_dict(ckpt["agent"])
+        self.buffer.load_state_dict(ckpt["buffer"])
+        self.rng.bit_generator.state = ckpt["numpy_rng"]
         self.progress = json.loads(self.progress_path.read_text())
         self.progress["resumed"] += 1
-        ckpt = torch.load(self.ckpt_path, weights_only=False)
-        self.rng.bit_generator.state = ckpt["numpy_rng"]
 
     def save(self) -> None:
         """Checkpoint first, then progress: a crash in between leaves a checkpoint that is newer, never older."""

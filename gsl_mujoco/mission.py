@@ -102,7 +102,6 @@ class Mission:
     def reset(self) -> np.ndarray:
         """Re-sample every plume world and spawn every drone; returns the first observations (W,15)."""
         self._resample_plumes()
-        self.steps[:] = 0
         self.done[:] = False
         self.outcome[:] = ""
         idx = np.arange(self.nworld)
@@ -126,10 +125,12 @@ class Mission:
         self.plume_rngs = [np.random.default_rng(q) for q in plume_seqs]
         drone_seqs = [d for q in plume_seqs for d in q.spawn(self.dpp)]
         self.drone_rngs = [np.random.default_rng(q) for q in drone_seqs]
-        self.sensor.reset(self._draw_drone_seeds())
+        self.sensor.reset(self._draw_seeds(self.drone_rngs))
 
-    def _draw_drone_seeds(self) -> np.ndarray:
-        return np.array([int(g.integers(0, 2**31 - 1)) for g in self.drone_rngs], dtype=np.int64)
+    @staticmethod
+    def _draw_seeds(rngs: list) -> np.ndarray:
+        """One 31-bit seed from each stream (Warp seeds are int32)."""
+        return np.array([int(g.integers(0, 2**31 - 1)) for g in rngs], dtype=np.int64)
 
     def _resample_plumes(self) -> None:
         layouts = [sample_episode(g, self.task, self.plume_cfg) for g in self.plume_rngs]
@@ -138,7 +139,7 @@ class Mission:
             k = len(lay["obstacles"])
             self.obstacles[p, :k] = lay["obstacles"]
             self.counts[p] = k
-        seeds = np.array([int(g.integers(0, 2**31 - 1)) for g in self.plume_rngs])
+        seeds = self._draw_seeds(self.plume_rngs)
         self.plume.reset(seeds, np.stack([lay["source"] for lay in layouts]), self.obstacles, self.counts)
         for _ in range(self.task.plume_warmup_steps):
             self.plume.step()
@@ -151,9 +152,9 @@ class Mission:
 
     def _start(self, idx: np.ndarray, spawns: np.ndarray) -> None:
         """Begin episodes of drones idx at spawns: vehicle, autonomy, and the first observation."""
-        r0 = self.vehicle.position.copy()
+        r0 = self.vehicle.position
         r0[idx] = spawns
-        seeds = self._draw_drone_seeds()
+        seeds = self._draw_seeds(self.drone_rngs)
         self.vehicle.reset(r0, seeds, worlds=idx)
         self.onboard.reset(r0, idx, seeds)
         self.steps[idx] = 0
