@@ -89,7 +89,6 @@ class Onboard:
         self.w_act = np.zeros(W)
         self.v_emgr = np.zeros((W, 3))
         self.v_search = np.zeros((W, 3))
-        self.supervisor_info: dict = {}
 
     # --- episode bookkeeping ---
     def reset(self, r0, worlds=None, seeds=None) -> None:
@@ -170,14 +169,14 @@ class Onboard:
             self.v_search = self.search.velocity(r, wind)
         if self.use_rl:
             with t("supervisor"):
-                w_act, self.supervisor_info = self.supervisor.step(r, self.theta_hat, self.d_kl, self.n_void)
+                w_act, _ = self.supervisor.step(r, self.theta_hat, self.d_kl, self.n_void)
                 self.w_act = np.where(tracking, w_act, 0.0)
         return self._state(r, wind, sig, det)
 
     # --- second half of a step ---
     def act(self, action, r, obstacles, counts) -> tuple:
         """u_safe (W,3) from the policy's action (W,3) in [-1,1] (ignored unless method 'sac'), and
-        an info dict: 'u_blend', 'u_safe', 'phase', 'w_act', plus the RCBF's statistics."""
+        an info dict: 'u_blend', 'u_safe', 'phase', 'w_act', 'w_fuse', plus the RCBF's statistics."""
         v_max = self.cfg.v_max
         tracking = (self.phase == 1)[:, None]
         if self.use_rl:
@@ -188,5 +187,6 @@ class Onboard:
         u_blend = np.where(tracking, v_track, self.v_search)
         with self.timer("rcbf"):
             u_safe, info = self.rcbf.filter(u_blend, r, obstacles, counts)
-        info.update(u_blend=u_blend, u_safe=u_safe, phase=self.phase.copy(), w_act=self.w_act.copy())
+        info.update(u_blend=u_blend, u_safe=u_safe, phase=self.phase.copy(), w_act=self.w_act.copy(),
+                    w_fuse=self.w_fuse.copy())
         return u_safe, info
