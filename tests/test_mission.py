@@ -5,7 +5,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env  # noqa: F401  (single env checked in test_gym_env)
 
 from gsl_mujoco import suite
-from gsl_mujoco.config import ConfigError, PlumeConfig
+from gsl_mujoco.config import ConfigError, PlumeConfig, SensorConfig, stage_config
 from gsl_mujoco.envs.vector import GSLVectorEnv
 from gsl_mujoco.mission import Mission
 
@@ -151,3 +151,22 @@ def test_make_vec_builds_the_batched_vector_env():
     obs, _ = vec.reset(seed=0)
     assert obs.shape == (4, 15)
     assert vec.step(vec.action_space.sample())[1].shape == (4,)
+
+
+def test_the_leak_is_under_way_when_the_drone_starts():
+    """reset() runs the plume for plume_warmup_steps first: puffs have drifted downwind, so the
+    concentration 30 m downwind of the source is well above the detection threshold at step 0;
+    without the warm-up nothing has been released yet."""
+    sensor = SensorConfig()
+    conc = {}
+    for warmup in (0, 300):
+        m = Mission(stage_config("stage1", plume_warmup_steps=warmup), nplume=1, seed=5, autoreset=False,
+                    plume_cfg=FAST_PLUME)
+        m.reset()
+        assert m.plume.steps == warmup
+        wind = m.plume.wind_at(m.source[:, None, :] + [0.0, 0.0, 20.0])[0, 0]
+        downwind = m.source[0] + 30.0 * wind / np.linalg.norm(wind)
+        box = downwind + np.stack(np.meshgrid(*[np.linspace(-8, 8, 5)] * 2 + [np.linspace(0, 30, 7)],
+                                              indexing="ij"), -1).reshape(-1, 3)
+        conc[warmup] = m.plume.concentration(box[None])[0].max()
+    assert conc[0] == 0.0 and conc[300] > 10 * sensor.detection_threshold, conc
