@@ -3,7 +3,8 @@
 # ../shared/hooks/device-wheels) has installed Warp, MuJoCo (Warp), dm_control and ProxSuite.
 # Writes JSON and one log under $OUT (default bench/results/gpu); the card's name opens run.log.
 # Knobs (environment): CONFIGS (Table I rows to evaluate, ';'-separated; default all five; empty:
-# none), EPISODES (per row, default 100), PAPER_TIMEOUT [s], SKIP_TESTS, SKIP_ROLLOUT.
+# none), EPISODES (per row, default 100), PAPER_TIMEOUT [s], SKIP_TESTS, SKIP_ROLLOUT, POLICY_DIR
+# (stage1.pt.. to evaluate instead of the shipped policies), ROW_WORKERS (processes per row, default 4).
 set -u
 OUT=${OUT:-bench/results/gpu}
 mkdir -p "$OUT"
@@ -36,8 +37,8 @@ fi
 EPIS=${EPISODES:-100}
 IFS=';' read -r -a ROWS <<< "${CONFIGS-MLE+EMGR;MLE+EMGR+PF+KL;Stage 1;Stage 2;Stage 3}"
 for cfg in "${ROWS[@]}"; do
-  timeout ${PAPER_TIMEOUT:-480} $G paper --only "$cfg" --episodes "$EPIS" --batch $((EPIS / 4)) --workers 4 \
-    --device cuda --out "$OUT/paper" \
+  timeout ${PAPER_TIMEOUT:-480} $G paper --only "$cfg" --episodes "$EPIS" --batch $((EPIS / 4)) \
+    --workers "${ROW_WORKERS:-4}" --device cuda --out "$OUT/paper" ${POLICY_DIR:+--policy-dir "$POLICY_DIR"} \
     --no-progress >> "$LOG.paper" 2>&1 &
 done
 wait
