@@ -142,9 +142,7 @@ class Onboard:
             theta_mle, valid = self.mle.estimate()
         if self.use_pf:
             with t("pf"):
-                # fading memory only while the MLE window holds detections (ParticleFilterConfig.forgetting)
-                self.pf.update(y, r, u_f, mask=enters, anchor=np.where(valid[:, None], theta_mle, np.nan),
-                               fade=valid)
+                self.pf.update(y, r, u_f, mask=enters, anchor=np.where(valid[:, None], theta_mle, np.nan))
         # Phase switch: plume detected and an estimate available.
         start = (~tracking) & det & valid
         self.phase[start] = 1

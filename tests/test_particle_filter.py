@@ -171,21 +171,3 @@ def test_anchor_particles_are_drawn_around_the_anchor_with_little_mass():
     assert near[1, 850:950].mean() < 0.05                  # world 1 has no anchor: prior draws instead
     assert pf.weights[:, 850:].sum(axis=1) == pytest.approx([cfg.prior_mass] * 2)
     assert pf.weights.sum(axis=1) == pytest.approx([1.0, 1.0])
-
-
-def test_fade_mask_gives_the_plain_update_where_off():
-    """fade=False in a world is the plain Bayes update of Eq. (pf_update) there (forgetting = 1), and
-    fade=True the fading one: world by world, with identical random streams."""
-    rng = np.random.default_rng(3)
-    src = np.array([[100.0, 60.0, 4.0], [100.0, 60.0, 4.0]])
-    wind = np.array([[1.5, 0.4, 0.0], [1.5, 0.4, 0.0]])
-    model = ForwardModel(PLUME)
-    fading = ParticleFilter(ParticleFilterConfig(particles=500), PLUME, nworld=2, seed=[4, 4])
-    plain = ParticleFilter(ParticleFilterConfig(particles=500, forgetting=1.0), PLUME, nworld=2, seed=[4, 4])
-    for r in list(lawnmower(src, wind))[:60]:
-        y = model.at(r[:, None], wind, src)[:, 0] + SENSOR.bias + SENSOR.noise_std * rng.normal(size=2)
-        fading.update(y, r, wind, fade=np.array([False, True]))
-        plain.update(y, r, wind)
-    np.testing.assert_allclose(fading.weights[0], plain.weights[0], rtol=1e-9, atol=1e-15)
-    np.testing.assert_allclose(fading.particles[0], plain.particles[0])
-    assert not np.allclose(fading.weights[1], plain.weights[1])

@@ -129,10 +129,6 @@ class ParticleFilterConfig:
     # with weight forgetting^age; 0.995 keeps 1 / (1 - 0.995) = 200 samples, the MLE's window. Without
     # it a filter that has collapsed on a wrong mode of the meandering plume never leaves it
     # (stage 2, 8 seeded episodes: PF errors of 40-97 m for 1500 steps while the MLE's were 7-18 m).
-    # The onboard stack fades only while the MLE window holds a valid estimate (`update(fade=...)`):
-    # once the plume is lost the filter keeps what its detections said instead of forgetting it
-    # within 200 non-detections (MLE+EMGR+PF+KL on 14 replayed Stage 2 scenes where it had failed:
-    # 11 successes with it, 8 without).
     forgetting: float = 0.995            # [-], 1 = the plain Bayes update of Eq. (pf_update)
     # Defensive particles (ours): at each resampling prior_fraction of the particles are redrawn from
     # the uniform prior and, when the update is given an anchor (the onboard stack passes the MLE,

@@ -3,9 +3,8 @@
 Log-domain importance weights, ESS = 1 / sum w^2, systematic resampling with Gaussian jitter when
 ESS < threshold * N_p, estimate = weighted mean, entropy H = -sum w ln w; batched over worlds.
 Two additions of ours keep the filter able to recover from a wrong mode (see ParticleFilterConfig):
-fading memory (old log-weights are scaled by `forgetting`, where the caller says the data are
-still informative) and a few light particles redrawn from the prior and around an anchor estimate
-at each resampling.
+fading memory (old log-weights are scaled by `forgetting`) and a few light particles redrawn from
+the prior and around an anchor estimate at each resampling.
 """
 from __future__ import annotations
 
@@ -124,13 +123,12 @@ class ParticleFilter:
             ll = -0.5 * res * res / var - 0.5 * np.log(2.0 * math.pi * var)
         return np.where(np.isnan(ll), -np.inf, ll)
 
-    def update(self, y, r, wind, mask=None, anchor=None, fade=None) -> None:
+    def update(self, y, r, wind, mask=None, anchor=None) -> None:
         """Weigh by one measurement y (W,) at r (W,3) in wind (W,3) for the masked worlds, then
         resample those whose ESS fell below ess_threshold * N_p; `anchor` (W,3), optional, is where
-        the anchor particles of a resampling are drawn (rows with NaN draw none); `fade` (W,) bool,
-        optional (default all), says in which worlds old weights fade by `forgetting` at this
-        update. A world whose likelihood is -inf (or NaN) for every particle keeps its weights: the
-        measurement explains nothing."""
+        the anchor particles of a resampling are drawn (rows with NaN draw none). A world whose
+        likelihood is -inf (or NaN) for every particle keeps its weights: the measurement explains
+        nothing."""
         y, r, wind = (np.asarray(a, dtype=float) for a in (y, r, wind))
         if y.shape != (self.nworld,) or r.shape != (self.nworld, 3) or wind.shape != (self.nworld, 3):
             raise ConfigError(f"y {y.shape}, r {r.shape}, wind {wind.shape} must be ({self.nworld},), "
@@ -141,10 +139,8 @@ class ParticleFilter:
         if idx.size == 0:
             return
         ll = self.log_likelihood(y, r, wind)[idx]
-        fading = np.ones(self.nworld, bool) if fade is None else np.asarray(fade, dtype=bool)
-        memory = np.where(fading[idx], self.cfg.forgetting, 1.0)[:, None]
         with np.errstate(divide="ignore"):
-            logw = memory * np.log(self.weights[idx]) + ll
+            logw = self.cfg.forgetting * np.log(self.weights[idx]) + ll
         top = np.max(logw, axis=1, keepdims=True)
         ok = np.isfinite(top[:, 0])
         top = np.where(ok[:, None], top, 0.0)
