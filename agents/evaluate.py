@@ -26,14 +26,18 @@ from .policies import ONBOARD_METHOD, make_policy
 def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: int = 0,
                  vehicle: str = "kinematic", batch: int = 16, policy_file=None, device: str = "cpu",
                  progress: bool = True, mission_kwargs: dict | None = None, policy=None,
-                 drones_per_plume: int = 1, action: str = "sample", workers: int = 1) -> list:
+                 drones_per_plume: int = 1, action: str = "sample", workers: int = 1,
+                 episode_ids=None) -> list:
     """Fly `episodes` episodes; one record (dict) per episode, in episode order. `policy` (states
     (W,15) -> actions (W,3)) overrides the method's own, e.g. an agent in training; `action`
     ('sample' or 'mean') is how a SAC policy acts (see policies.py), seeded per batch.
     drones_per_plume > 1 lets that many episodes share one plume world (source, obstacles, gas;
     each drone its own spawn): cheaper, less varied, for evaluations during training; `episodes`
     and `batch` must then be multiples of it. workers > 1 flies that many batches at once in
-    worker processes (the records do not depend on it)."""
+    worker processes (the records do not depend on it). `episode_ids` (one drone per plume world
+    only) flies just those episodes of the evaluation with these episodes, seed and batch: the same
+    scenes, spawns and noise streams, so a baseline replays its records; a SAC policy acting by
+    sampling draws one stream per batch, so its replayed episodes are fresh samples."""
     from tqdm import tqdm
 
     check_int("drones_per_plume", drones_per_plume, 1)
@@ -49,6 +53,9 @@ def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: i
                   seed=seed * 100_003 + first, dpp=drones_per_plume, vehicle=vehicle, device=device,
                   mission_kwargs=mission_kwargs or {}, policy_file=policy_file, action=action)
              for first in range(0, episodes, batch)]
+    if episode_ids is not None:
+        specs = [_replay_spec(specs, list(episode_ids), episodes, batch, drones_per_plume)]
+        episodes = specs[0]["n"]
     bar = tqdm(total=episodes, unit="episode", desc=f"{method} {stage}", disable=not progress)
     if workers == 1:
         records = [r for spec in specs for r in _fly_batch(spec, policy, bar)]
@@ -66,6 +73,21 @@ def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: i
     return records
 
 
+def _replay_spec(specs: list, ids: list, episodes: int, batch: int, dpp: int) -> dict:
+    """One batch holding the episodes `ids` of the batches `specs`: world p of a batch seeded s is
+    child p of SeedSequence(s) (Mission.reseed)."""
+    if dpp != 1:
+        raise ConfigError(f"episode_ids needs drones_per_plume = 1, not {dpp}")
+    bad = [i for i in ids if not (isinstance(i, (int, np.integer)) and 0 <= i < episodes)]
+    if bad or not ids:
+        raise ConfigError(f"episode_ids = {ids!r} must be a non-empty list of episodes in [0, {episodes})")
+    labels = [(i, specs[i // batch]["seed"], i % batch) for i in ids]
+    seeds = [np.random.SeedSequence(s).spawn(w + 1)[w] for _, s, w in labels]
+    replay = dict(specs[ids[0] // batch], n=len(ids), labels=labels)
+    replay["mission_kwargs"] = {**replay["mission_kwargs"], "seeds": seeds}
+    return replay
+
+
 def _fly_batch(spec: dict, policy=None, bar=None) -> list:
     """One batch of episodes in one Mission (a worker process's unit of work)."""
     policy = policy or make_policy(spec["method"], spec["stage"], spec["policy_file"], seed=spec["seed"],
@@ -73,10 +95,12 @@ def _fly_batch(spec: dict, policy=None, bar=None) -> list:
     mission = Mission(spec["stage"], nplume=spec["n"] // spec["dpp"], drones_per_plume=spec["dpp"],
                       method=ONBOARD_METHOD[spec["method"]], vehicle=spec["vehicle"], device=spec["device"],
                       seed=spec["seed"], autoreset=False, **spec["mission_kwargs"])
-    return _fly(mission, policy, spec["seed"], spec["first"], bar)
+    labels = spec.get("labels") or [(spec["first"] + i, spec["seed"], i) for i in range(spec["n"])]
+    return _fly(mission, policy, labels, bar)
 
 
-def _fly(mission: Mission, policy, batch_seed: int, first: int, bar) -> list:
+def _fly(mission: Mission, policy, labels: list, bar) -> list:
+    """Fly every drone's episode to its end; one record per drone, labelled (episode, batch seed, world)."""
     W = mission.nworld
     obs = mission.reset()
     trace = [[] for _ in range(W)]
@@ -105,8 +129,8 @@ def _fly(mission: Mission, policy, batch_seed: int, first: int, bar) -> list:
             bar.update(int(ended.sum()))
     wall = time.perf_counter() - t0
     out = []
-    for i in range(W):
-        out.append({"episode": first + i, "seed": batch_seed, "world": i,
+    for i, (episode, batch_seed, world) in enumerate(labels):
+        out.append({"episode": episode, "seed": batch_seed, "world": world,
                     "outcome": str(mission.outcome[i]), "final_distance": float(final[i]),
                     "steps": int(stats["phase1"][i]), "total_steps": int(mission.steps[i]),
                     "detected": bool(stats["phase1"][i] > 0),

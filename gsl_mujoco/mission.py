@@ -109,7 +109,9 @@ class Mission:
         return self.obs.copy()
 
     def reseed(self, seed: int = 0, seeds=None) -> None:
-        """Restart every random stream; the next reset() follows from `seed` (or one seed per plume world).
+        """Restart every random stream; the next reset() follows from `seed` (or one seed per plume
+        world: an int, or a numpy SeedSequence such as child p of SeedSequence(seed), which replays
+        world p of a mission seeded with `seed`).
 
         Every random draw of a world comes from that world's own streams (plume world p: layouts and
         plume seeds; drone i: spawns, vehicle disturbance, sensor noise, PF and search), so worlds
@@ -118,10 +120,11 @@ class Mission:
         if seeds is None:
             plume_seqs = np.random.SeedSequence(int(seed)).spawn(self.nplume)
         else:
-            seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
-            if seeds.shape != (self.nplume,):
-                raise ConfigError(f"seeds has {seeds.size} entries, expected one per plume world ({self.nplume})")
-            plume_seqs = [np.random.SeedSequence(int(s)) for s in seeds]
+            seeds = list(seeds) if isinstance(seeds, (list, tuple)) else list(np.asarray(seeds).reshape(-1))
+            if len(seeds) != self.nplume:
+                raise ConfigError(f"seeds has {len(seeds)} entries, expected one per plume world ({self.nplume})")
+            plume_seqs = [s if isinstance(s, np.random.SeedSequence) else np.random.SeedSequence(int(s))
+                          for s in seeds]
         self.plume_rngs = [np.random.default_rng(q) for q in plume_seqs]
         drone_seqs = [d for q in plume_seqs for d in q.spawn(self.dpp)]
         self.drone_rngs = [np.random.default_rng(q) for q in drone_seqs]

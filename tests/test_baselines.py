@@ -1,5 +1,6 @@
 """A full baseline mission (Phase 0 search, then MLE + EMGR through the RCBF) finds the source."""
 import numpy as np
+import pytest
 
 from gsl_mujoco.agents.evaluate import summarize
 from gsl_mujoco.mission import Mission
@@ -57,3 +58,22 @@ def test_worker_processes_fly_the_same_episodes():
     two = run_episodes("random", short, workers=2, **kw)
     strip = lambda recs: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in recs]
     assert strip(one) == strip(two) and [r["episode"] for r in two] == [0, 1, 2, 3]
+
+
+def test_episode_ids_replay_the_records_of_those_episodes():
+    """Flying episodes 3 and 0 alone gives the records they had in the full evaluation (the same
+    scenes, spawns and noise streams; the baseline is deterministic given them)."""
+    from gsl_mujoco.agents.evaluate import run_episodes
+    from gsl_mujoco.config import ConfigError, stage_config
+
+    short = stage_config("stage1", search_steps=12, tracking_steps=12, plume_warmup_steps=20)
+    kw = dict(episodes=4, batch=2, seed=3, progress=False)
+    strip = lambda recs: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in recs]
+    full = strip(run_episodes("emgr", short, **kw))
+    replay = strip(run_episodes("emgr", short, episode_ids=[3, 0], **kw))
+    assert replay == [full[3], full[0]]
+    assert len({r["final_distance"] for r in full}) == 4                 # four different episodes
+    with pytest.raises(ConfigError, match="episode_ids"):
+        run_episodes("emgr", short, episode_ids=[4], **kw)
+    with pytest.raises(ConfigError, match="drones_per_plume = 1"):
+        run_episodes("emgr", short, episode_ids=[0], drones_per_plume=2, **kw)

@@ -26,6 +26,10 @@ def test_episode_options_are_shared_and_checked(capsys):
     assert "invalid choice: 'greedy'" in capsys.readouterr().err
     assert cli.main(["eval", "--episodes", "0"]) == 2
     assert "--episodes = 0 must be >= 1" in capsys.readouterr().err
+    assert parser.parse_args(["eval", "--episode-ids", "4,28"]).episode_ids == [4, 28]
+    with pytest.raises(SystemExit):
+        parser.parse_args(["eval", "--episode-ids", "3,x"])
+    assert "--episode-ids = '3,x' must be comma-separated integers" in capsys.readouterr().err
 
 
 def test_train_rejects_evaluations_that_do_not_fill_the_plume_worlds(capsys):

@@ -22,7 +22,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy-file", type=Path, default=None,
                         help="policy for --method sac (default: the shipped policy of the stage)")
     parser.add_argument("--json", type=Path, default=None, help="write summary + episodes to this file")
+    parser.add_argument("--episode-ids", type=episode_list, default=None,
+                        help="fly only these episodes (e.g. 4,28) of the evaluation with these --episodes, "
+                             "--seed and --batch: the same scenes (one drone per plume world)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def episode_list(text: str) -> list:
+    """'4,28,30' -> [4, 28, 30]."""
+    try:
+        return [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--episode-ids = {text!r} must be comma-separated integers") from None
 
 
 def run(args) -> int:
@@ -35,7 +46,7 @@ def run(args) -> int:
     records = run_episodes(args.method, stage, args.episodes, args.seed, args.vehicle, args.batch,
                            args.policy_file, args.device, progress=not args.no_progress,
                            drones_per_plume=args.drones_per_plume, action=args.action,
-                           workers=args.workers)
+                           workers=args.workers, episode_ids=args.episode_ids)
     summary = summarize(records)
     label = f"{args.method} ({stage}, {args.vehicle})"
     t1, t2 = table_rows(label, summary)
