@@ -32,7 +32,7 @@ timeout 240 $G bench rollout --device cuda --nworld 1,16,128 --drones-per-plume 
 timeout 300 $G bench rollout --device cuda --nworld 128 --drones-per-plume 1,8 --steps 20 --warmup 20 \
   --compare 0 --workers 1,8,16 --json "$OUT/rollout_workers.json" > /dev/null 2>> "$LOG"
 fi
-# The Table I rows, 100 episodes each (4 batches in 4 processes), in parallel on the machine's CPU
+# The Table I rows, 100 episodes each (4 batches over ROW_WORKERS processes), in parallel on the machine's CPU
 # cores (the autonomy runs on the CPU, the plume on the GPU).
 EPIS=${EPISODES:-100}
 IFS=';' read -r -a ROWS <<< "${CONFIGS-MLE+EMGR;MLE+EMGR+PF+KL;Stage 1;Stage 2;Stage 3}"

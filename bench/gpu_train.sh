@@ -2,9 +2,9 @@
 # The curriculum on a GPU machine (after `. .whl3/device-install`, see bench/README.md), resumable:
 # run it again on the same warm machine and it continues where the last call stopped. The run folder
 # stays on the machine (RUN, default runs/gpu); what comes back under $OUT is each stage's policy
-# file (stageN.pt), the progress.json files (progress.tgz) and the log. Knobs (environment): STEPS (transitions per stage), WORKERS,
-# PLUMES, DPP, EVAL_EPISODES, TRAIN_TIMEOUT [s], BASELINES=1 also evaluates the two baselines
-# (Table I rows, 100 episodes each) on the spare cores while the agent trains.
+# file (stageN.pt), the progress.json files (progress.tgz) and the log. Knobs (environment): STEPS
+# (transitions per stage), WORKERS, PLUMES, DPP, EVAL_EPISODES, TRAIN_TIMEOUT [s]; BASELINES=1 also
+# evaluates the two baselines (Table I rows, 100 episodes each) on the spare cores meanwhile.
 set -u
 OUT=${OUT:-bench/results/gpu_train}
 RUN=${RUN:-runs/gpu}

@@ -6,6 +6,10 @@ from gsl_mujoco.agents.evaluate import summarize
 from gsl_mujoco.mission import Mission
 
 
+def without_wall_time(records: list) -> list:
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in records]
+
+
 def test_emgr_baseline_flies_an_easy_stage1_episode_to_success():
     # seed 2: the source lies ~70 m from the spawn; measured: success after 402 steps, 258 tracking
     m = Mission("stage1", nplume=1, method="emgr", seeds=[2], autoreset=False)
@@ -56,8 +60,7 @@ def test_worker_processes_fly_the_same_episodes():
     kw = dict(episodes=4, batch=2, seed=3, progress=False)
     one = run_episodes("random", short, workers=1, **kw)
     two = run_episodes("random", short, workers=2, **kw)
-    strip = lambda recs: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in recs]
-    assert strip(one) == strip(two) and [r["episode"] for r in two] == [0, 1, 2, 3]
+    assert without_wall_time(one) == without_wall_time(two) and [r["episode"] for r in two] == [0, 1, 2, 3]
 
 
 def test_episode_ids_replay_the_records_of_those_episodes():
@@ -68,9 +71,8 @@ def test_episode_ids_replay_the_records_of_those_episodes():
 
     short = stage_config("stage1", search_steps=12, tracking_steps=12, plume_warmup_steps=20)
     kw = dict(episodes=4, batch=2, seed=3, progress=False)
-    strip = lambda recs: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in recs]
-    full = strip(run_episodes("emgr", short, **kw))
-    replay = strip(run_episodes("emgr", short, episode_ids=[3, 0], **kw))
+    full = without_wall_time(run_episodes("emgr", short, **kw))
+    replay = without_wall_time(run_episodes("emgr", short, episode_ids=[3, 0], **kw))
     assert replay == [full[3], full[0]]
     assert len({r["final_distance"] for r in full}) == 4                 # four different episodes
     with pytest.raises(ConfigError, match="episode_ids"):

@@ -1,6 +1,11 @@
 """Subcommands of ``gsl``; see gsl_mujoco.cli for the contract each module follows."""
 
 
+def comma_ints(text: str) -> tuple:
+    """'4,28' -> (4, 28) (blank items skipped); ValueError for anything that is not an integer."""
+    return tuple(int(t) for t in text.split(",") if t.strip())
+
+
 def add_episode_arguments(parser) -> None:
     """The options of every command that flies evaluation episodes (gsl eval, gsl paper)."""
     parser.add_argument("--seed", type=int, default=0)

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from . import add_episode_arguments
+from . import add_episode_arguments, comma_ints
 
 NAME = "eval"
 HELP = "evaluate a method (emgr, emgr-pf-kl, sac, random) on a stage: Table I/II rows and JSON"
@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def episode_list(text: str) -> list:
     """'4,28,30' -> [4, 28, 30]."""
     try:
-        return [int(t) for t in text.split(",") if t.strip()]
+        return list(comma_ints(text))
     except ValueError:
         raise argparse.ArgumentTypeError(f"--episode-ids = {text!r} must be comma-separated integers") from None
 

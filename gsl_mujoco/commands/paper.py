@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from . import add_episode_arguments
+from . import add_episode_arguments, comma_ints
 
 NAME = "paper"
 HELP = "evaluate the paper's five configurations; write Tables I-II (Markdown, JSON) and Figs. 3-4"
@@ -12,7 +12,7 @@ HELP = "evaluate the paper's five configurations; write Tables I-II (Markdown, J
 
 def stage_list(text: str) -> tuple:
     try:
-        stages = tuple(int(s) for s in text.split(",") if s.strip())
+        stages = comma_ints(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--stages = {text!r}: give a comma list of 1, 2, 3") from None
     if not stages or any(s not in (1, 2, 3) for s in stages):
