@@ -6,6 +6,9 @@ A method is the onboard configuration (``gsl_mujoco.autonomy.METHODS``) plus a p
   emgr         Table I "MLE+EMGR"          Phase 0, then the EMGR planner through the RCBF
   emgr-pf-kl   Table I "MLE+EMGR+PF+KL"    the same with the PF fused in by the KL detector
   sac          Table I "Stage N"           the residual SAC policy blended by the meta-supervisor
+  hint         the sac stack flown by the planner's own command, recovered from the state's EMGR
+               hint (see planner_command): what the behaviour-cloning warm start fits, so it
+               tells what the learned residual adds (an ablation of ours, not a Table I row)
   random       the sac stack with uniformly random actions (a sanity floor)
 
 The SAC policy acts by sampling its squashed Gaussian (``action="sample"``, seeded: the default,
@@ -23,9 +26,9 @@ import numpy as np
 from gsl_mujoco.config import ConfigError, SACConfig
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
-METHOD_NAMES = ("emgr", "emgr-pf-kl", "sac", "random")
+METHOD_NAMES = ("emgr", "emgr-pf-kl", "sac", "hint", "random")
 ACTION_MODES = ("sample", "mean")
-ONBOARD_METHOD = {"emgr": "emgr", "emgr-pf-kl": "emgr-pf-kl", "sac": "sac", "random": "sac"}
+ONBOARD_METHOD = {"emgr": "emgr", "emgr-pf-kl": "emgr-pf-kl", "sac": "sac", "hint": "sac", "random": "sac"}
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -62,10 +65,32 @@ def make_policy(method: str, stage: str = "stage1", policy_file=None, seed: int 
         raise ConfigError(f"action = {action!r} is not one of {list(ACTION_MODES)}")
     if method in ("emgr", "emgr-pf-kl"):
         return lambda obs: np.zeros((len(obs), 3), np.float32)
+    if method == "hint":
+        return hint_policy
     if method == "random":
         rng = np.random.default_rng(seed)
         return lambda obs: rng.uniform(-1.0, 1.0, size=(len(obs), 3)).astype(np.float32)
     return actor_policy(load_actor(policy_file or shipped_policy_path(stage), device), action, seed, device)
+
+
+def planner_command(states, cfg=None):
+    """The planner's own command v_emgr / v_max (W,3), recovered from the states (W,15) (a torch
+    tensor or a numpy array; the result has the same type): Eq. (emgr_hint) attenuates it by
+    exp(-[D_KL - delta_h]^+), and D_KL is the state's entry d_kl times D_max (exact while
+    D_KL < D_max; clipped to [-1, 1])."""
+    from gsl_mujoco.config import StateConfig
+    from gsl_mujoco.state import STATE_NAMES
+
+    cfg = cfg or StateConfig()
+    i, k = STATE_NAMES.index("v_emgr_x"), STATE_NAMES.index("d_kl")
+    excess = (states[:, k:k + 1] * cfg.d_max - cfg.delta_h).clip(min=0.0)
+    gain = np.exp(excess) if isinstance(states, np.ndarray) else excess.exp()
+    return (states[:, i:i + 3] * gain).clip(-1.0, 1.0)
+
+
+def hint_policy(obs: np.ndarray) -> np.ndarray:
+    """The `hint` method: act with the planner's command (planner_command)."""
+    return planner_command(np.asarray(obs, dtype=np.float32)).astype(np.float32)
 
 
 def actor_policy(actor, action: str = "sample", seed: int = 0, device: str = "cpu") -> Policy:

@@ -31,6 +31,7 @@ import torch
 from gsl_mujoco.config import SACConfig
 from gsl_mujoco.config._validate import check_int, check_positive
 
+from .policies import planner_command
 from .sac import ReplayBuffer, SACAgent
 
 
@@ -70,19 +71,6 @@ def atomic_write_json(path: Path, data: dict) -> None:
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
-
-
-def planner_command(states: torch.Tensor, cfg=None) -> torch.Tensor:
-    """The planner's own command v_emgr / v_max (W,3), recovered from the state: Eq. (emgr_hint)
-    attenuates it by exp(-[D_KL - delta_h]^+), and D_KL is the state's entry d_kl times D_max
-    (exact while D_KL < D_max; clipped to [-1, 1])."""
-    from gsl_mujoco.config import StateConfig
-    from gsl_mujoco.state import STATE_NAMES
-
-    cfg = cfg or StateConfig()
-    i, k = STATE_NAMES.index("v_emgr_x"), STATE_NAMES.index("d_kl")
-    d_kl = states[:, k:k + 1] * cfg.d_max
-    return (states[:, i:i + 3] * torch.exp((d_kl - cfg.delta_h).clamp(min=0.0))).clamp(-1.0, 1.0)
 
 
 def warm_start_on_hint(agent: SACAgent, states: np.ndarray, steps: int, lr: float = 1e-3,

@@ -79,3 +79,25 @@ def test_episode_ids_replay_the_records_of_those_episodes():
         run_episodes("emgr", short, episode_ids=[4], **kw)
     with pytest.raises(ConfigError, match="drones_per_plume = 1"):
         run_episodes("emgr", short, episode_ids=[0], drones_per_plume=2, **kw)
+
+
+def test_hint_method_blends_back_to_the_planner_command():
+    # Eq. (blend) with v_RL = v_max * planner_command(s) = v_emgr: u_blend = v_emgr whatever omega_act
+    from gsl_mujoco.agents.policies import ONBOARD_METHOD, make_policy
+
+    m = Mission("stage1", nplume=1, method=ONBOARD_METHOD["hint"], seeds=[2], autoreset=False)
+    policy = make_policy("hint")
+    obs = m.reset()
+    gaps, weights = [], []
+    for _ in range(600):
+        action = policy(obs)
+        onboard = m.onboard
+        if onboard.phase[0] == 1:
+            _, info = onboard.act(action, m.vehicle.position, m.obstacles, m.counts)
+            gaps.append(np.abs(info["u_blend"] - onboard.v_emgr).max())
+            weights.append(info["w_act"][0])
+        obs, _, term, trunc, _ = m.step(action)
+        if term[0] or trunc[0]:
+            break
+    assert len(gaps) > 50 and max(weights) > 0.1          # tracked, with the policy holding authority
+    assert max(gaps) < 1e-4 * m.task.v_max                 # float32 state rounding only

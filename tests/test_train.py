@@ -121,7 +121,7 @@ def test_moving_average_and_run_report(tmp_path):
 
 
 def test_planner_command_undoes_the_hint_attenuation():
-    from gsl_mujoco.agents.train import planner_command
+    from gsl_mujoco.agents.policies import planner_command
     from gsl_mujoco.config import StateConfig
     from gsl_mujoco.state import emgr_hint
 
@@ -134,3 +134,4 @@ def test_planner_command_undoes_the_hint_attenuation():
     assert states[2, 8] < 0.05                            # the hint alone says "stop"
     got = planner_command(torch.as_tensor(states), cfg).numpy()
     assert np.allclose(got, v_emgr / cfg.v_max, atol=1e-5)
+    assert np.allclose(planner_command(states, cfg), got, atol=1e-6)      # numpy in, numpy out

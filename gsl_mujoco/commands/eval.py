@@ -9,7 +9,7 @@ from pathlib import Path
 from . import add_episode_arguments, comma_ints
 
 NAME = "eval"
-HELP = "evaluate a method (emgr, emgr-pf-kl, sac, random) on a stage: Table I/II rows and JSON"
+HELP = "evaluate a method (emgr, emgr-pf-kl, sac, hint, random) on a stage: Table I/II rows and JSON"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Evaluations on a GPU machine (after `. .whl4/device-install`, see bench/README.md), all at once:
+# EVALS lists them, ';'-separated, each "method:stage[:policy_file]" (e.g. "hint:1;sac:1:cand/stage1.pt"),
+# EPISODES per evaluation (default 100, in 4 batches over EVAL_WORKERS processes, default 4). Writes one
+# `gsl eval --json` file per evaluation (records without traces) and eval.log under $OUT.
+set -u
+OUT=${OUT:-bench/results/gpu_eval}
+mkdir -p "$OUT"
+ln -sfn ../agents gsl_mujoco/agents
+ln -sfn ../models gsl_mujoco/models
+export PYTHONUNBUFFERED=1 OMP_NUM_THREADS=1 MUJOCO_GL=egl
+for d in /tmp/site/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="$PYTHONPATH:$d"; done
+EPIS=${EPISODES:-100}
+LOG="$OUT/eval.log"
+{ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null || echo "no GPU"; } | tee "$LOG"
+IFS=';' read -r -a RUNS <<< "${EVALS:?set EVALS}"
+for spec in "${RUNS[@]}"; do
+  IFS=':' read -r method stage policy <<< "$spec"
+  name="${method}_stage${stage}${policy:+_$(basename "$policy" .pt)}"
+  timeout "${EVAL_TIMEOUT:-540}" python3 -m gsl_mujoco.cli eval --method "$method" --stage "$stage" \
+    --episodes "$EPIS" --batch $((EPIS / 4)) --workers "${EVAL_WORKERS:-4}" --device "${DEVICE:-cuda}" --no-progress \
+    ${policy:+--policy-file "$policy"} --json "$OUT/$name.json" > "$OUT/$name.txt" 2>&1 &
+done
+wait
+for f in "$OUT"/*.txt; do echo "== $f"; grep "^|" "$f" | sed -n 3p; done | tee -a "$LOG"
+rm -f "$OUT"/*.txt
+# traces are drawn at home from full runs only: keep the records small
+python3 - "$OUT" <<'PY'
+import glob, json, sys
+for p in glob.glob(sys.argv[1] + "/*.json"):
+    d = json.load(open(p))
+    for r in d.get("records", []):
+        r.pop("trace", None)
+    json.dump(d, open(p, "w"), indent=1)
+PY
+ls -la "$OUT"
