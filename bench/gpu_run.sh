@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU measurements in one run, on a machine where `. .whl3/device-install` (see
+# The GPU measurements in one run, on a machine where `. .whl4/device-install` (see
 # ../shared/hooks/device-wheels) has installed Warp, MuJoCo (Warp), dm_control and ProxSuite.
 # Writes JSON and one log under $OUT (default bench/results/gpu); the card's name opens run.log.
 # Knobs (environment): CONFIGS (Table I rows to evaluate, ';'-separated; default all five; empty:

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The curriculum on a GPU machine (after `. .whl3/device-install`, see bench/README.md), resumable:
+# The curriculum on a GPU machine (after `. .whl4/device-install`, see bench/README.md), resumable:
 # run it again on the same warm machine and it continues where the last call stopped. The run folder
 # stays on the machine (RUN, default runs/gpu); what comes back under $OUT is each stage's policy
 # file (stageN.pt), the progress.json files (progress.tgz) and the log. Knobs (environment): STEPS
