@@ -20,7 +20,7 @@ from gsl_mujoco.config import ConfigError
 from gsl_mujoco.config._validate import check_int
 from gsl_mujoco.mission import Mission
 
-from .policies import ONBOARD_METHOD, make_policy
+from .policies import ONBOARD_METHOD, make_policy, shipped_policy_path
 
 
 def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: int = 0,
@@ -71,6 +71,24 @@ def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: i
                 bar.update(len(records) - bar.n)
     bar.close()
     return records
+
+
+def provenance(method: str, stage: str, policy_file=None) -> dict:
+    """What an evaluation ran with, for its JSON: every onboard constant (the default AutonomyConfig;
+    the mission sets only the flight band and v_max from the stage) and, for a SAC policy, the file
+    and the SHA-256 of its bytes."""
+    import dataclasses
+    import hashlib
+    from pathlib import Path
+
+    from gsl_mujoco.autonomy import AutonomyConfig
+
+    out = {"autonomy_config": dataclasses.asdict(AutonomyConfig())}
+    if method == "sac":
+        path = Path(policy_file) if policy_file else shipped_policy_path(stage)
+        out["policy_file"] = str(path)
+        out["policy_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
 
 
 def _replay_spec(specs: list, ids: list, episodes: int, batch: int, dpp: int) -> dict:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .evaluate import TABLE1_HEADER, TABLE2_HEADER, run_episodes, summarize, table_rows
+from .evaluate import TABLE1_HEADER, TABLE2_HEADER, provenance, run_episodes, summarize, table_rows
 
 # The paper's Table I and Table II, for the side-by-side comparison.
 PAPER_TABLE1 = {"MLE+EMGR": (30.4, 24.3, 4.7, 135.8, 1173), "MLE+EMGR+PF+KL": (32.1, 25.0, 4.8, 159.3, 2000),
@@ -122,7 +122,7 @@ def evaluate_configuration(out: Path, label: str, method: str, stage: int, episo
     result = {"label": label, "method": method, "stage": stage, "episodes": episodes, "seed": seed,
               "vehicle": vehicle, "drones_per_plume": drones_per_plume,
               "action": action if method == "sac" else None, "summary": summarize(records),
-              "records": records}
+              **provenance(method, f"stage{stage}", policy_file), "records": records}
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / f".{slug(label)}.json.tmp"
     tmp.write_text(json.dumps(result, indent=1))

@@ -101,3 +101,20 @@ def test_hint_method_blends_back_to_the_planner_command():
             break
     assert len(gaps) > 50 and max(weights) > 0.1          # tracked, with the policy holding authority
     assert max(gaps) < 1e-4 * m.task.v_max                 # float32 state rounding only
+
+
+def test_provenance_names_the_constants_and_the_policy_bytes():
+    import hashlib
+    import json
+
+    from gsl_mujoco.agents.evaluate import provenance
+    from gsl_mujoco.agents.policies import shipped_policy_path
+    from gsl_mujoco.config import SupervisorConfig
+
+    base = json.loads(json.dumps(provenance("emgr-pf-kl", "stage2")))         # JSON round trip
+    assert base["autonomy_config"]["supervisor"]["d_sigma"] == SupervisorConfig().d_sigma
+    assert "policy_sha256" not in base
+    sac = provenance("sac", "stage1")
+    path = shipped_policy_path("stage1")
+    assert sac["policy_file"] == str(path)
+    assert sac["policy_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()

@@ -37,7 +37,8 @@ def episode_list(text: str) -> list:
 
 
 def run(args) -> int:
-    from gsl_mujoco.agents.evaluate import TABLE1_HEADER, TABLE2_HEADER, run_episodes, summarize, table_rows
+    from gsl_mujoco.agents.evaluate import (TABLE1_HEADER, TABLE2_HEADER, provenance, run_episodes, summarize,
+                                            table_rows)
 
     if args.episodes < 1:
         print(f"--episodes = {args.episodes} must be >= 1", file=sys.stderr)
@@ -53,7 +54,8 @@ def run(args) -> int:
     print("Table I\n" + TABLE1_HEADER + "\n" + t1 + "\n\nTable II\n" + TABLE2_HEADER + "\n" + t2)
     if args.json is not None:
         out = {"method": args.method, "stage": stage, "vehicle": args.vehicle, "seed": args.seed,
-               "drones_per_plume": args.drones_per_plume, "action": args.action, **summary, "records": records}
+               "drones_per_plume": args.drones_per_plume, "action": args.action, **summary,
+               **provenance(args.method, stage, args.policy_file), "records": records}
         args.json.parent.mkdir(parents=True, exist_ok=True)
         tmp = args.json.with_name(f".{args.json.name}.tmp")
         tmp.write_text(json.dumps(out, indent=1))
