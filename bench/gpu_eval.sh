@@ -6,10 +6,7 @@
 set -u
 OUT=${OUT:-bench/results/gpu_eval}
 mkdir -p "$OUT"
-ln -sfn ../agents gsl_mujoco/agents
-ln -sfn ../models gsl_mujoco/models
-export PYTHONUNBUFFERED=1 OMP_NUM_THREADS=1 MUJOCO_GL=egl
-for d in /tmp/site/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="$PYTHONPATH:$d"; done
+. "$(dirname "$0")/gpu_env.sh"
 EPIS=${EPISODES:-100}
 LOG="$OUT/eval.log"
 { nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null || echo "no GPU"; } | tee "$LOG"
@@ -17,7 +14,7 @@ IFS=';' read -r -a RUNS <<< "${EVALS:?set EVALS}"
 for spec in "${RUNS[@]}"; do
   IFS=':' read -r method stage policy <<< "$spec"
   name="${method}_stage${stage}${policy:+_$(basename "$policy" .pt)}"
-  timeout "${EVAL_TIMEOUT:-540}" python3 -m gsl_mujoco.cli eval --method "$method" --stage "$stage" \
+  timeout "${EVAL_TIMEOUT:-540}" $G eval --method "$method" --stage "$stage" \
     --episodes "$EPIS" --batch $((EPIS / 4)) --workers "${EVAL_WORKERS:-4}" --device "${DEVICE:-cuda}" --no-progress \
     ${policy:+--policy-file "$policy"} --json "$OUT/$name.json" > "$OUT/$name.txt" 2>&1 &
 done

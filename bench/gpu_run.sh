@@ -8,14 +8,8 @@
 set -u
 OUT=${OUT:-bench/results/gpu}
 mkdir -p "$OUT"
-# The repo is used in place: agents/ and models/ are installed inside gsl_mujoco by pyproject;
-# without an install, links give the same import names.
-ln -sfn ../agents gsl_mujoco/agents
-ln -sfn ../models gsl_mujoco/models
-export PYTHONUNBUFFERED=1 OMP_NUM_THREADS=2 MUJOCO_GL=egl
-# proxsuite installs under cmeel.prefix, found through a .pth file that PYTHONPATH entries do not run
-for d in /tmp/site/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="$PYTHONPATH:$d"; done
-G="python3 -m gsl_mujoco.cli"
+export OMP_NUM_THREADS=2
+. "$(dirname "$0")/gpu_env.sh"
 LOG="$OUT/run.log"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$LOG"
 if [ -z "${SKIP_TESTS:-}" ]; then

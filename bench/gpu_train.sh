@@ -9,11 +9,7 @@ set -u
 OUT=${OUT:-bench/results/gpu_train}
 RUN=${RUN:-runs/gpu}
 mkdir -p "$OUT" "$RUN"
-ln -sfn ../agents gsl_mujoco/agents
-ln -sfn ../models gsl_mujoco/models
-export PYTHONUNBUFFERED=1 OMP_NUM_THREADS=1 MUJOCO_GL=egl
-for d in /tmp/site/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="$PYTHONPATH:$d"; done
-G="python3 -m gsl_mujoco.cli"
+. "$(dirname "$0")/gpu_env.sh"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a "$OUT/train.log"
 if [ -n "${BASELINES:-}" ]; then
   for cfg in "MLE+EMGR" "MLE+EMGR+PF+KL"; do
