@@ -125,7 +125,13 @@ class SupervisorConfig:
     Scale kappa_kl by tau / 0.2 (and b_kl alike) if tau changes.
     """
 
-    d_sigma: float = 5.0          # midpoint of the fusion sigmoid [m]. ours: = d_conv; closer estimates agree
+    # Midpoint of the fusion sigmoid [m]. ours: = d_conv; closer estimates agree. Measured alternatives
+    # (bench/results/fusion_h200/, H200, 100 episodes per row on the same scenes): the PF's posterior spreads
+    # 5-50 m, so at 5 m theta_hat is the PF mean in nearly every tracking step; MLE+EMGR+PF+KL reached
+    # 84 / 89 / 93 % of Stage 1 and 84 / 87 / 86 % of Stage 2 episodes at d_sigma = 5 / 15 / 30 m, but the
+    # shipped policies (trained at 5 m) gave 89 / 77 / 71 % (Stages 1-3) at 30 m instead of 88 / 80 / 79 %,
+    # and a curriculum retrained at 30 m did no better (bench/results/cur30_cpu/).
+    d_sigma: float = 5.0
     sigma_scale: float = 1.0      # sigmoid argument is (d - d_sigma) / sigma_scale [m] (paper: unit logistic in m)
     # Eq. (w_kl): onset at D_KL = b_kl / kappa_kl = 0.25 nat (above the 0.1 nat of a noisy but correct model);
     # independent buffers (1.6 nat) give omega_kl = 0.80, mismatched peaks (3.7 nat) 0.98. ours.
