@@ -20,7 +20,7 @@ from gsl_mujoco.config import ConfigError
 from gsl_mujoco.config._validate import check_int
 from gsl_mujoco.mission import Mission
 
-from .policies import ONBOARD_METHOD, make_policy, shipped_policy_path
+from .policies import ONBOARD_METHOD, make_policy, policy_path
 
 
 def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: int = 0,
@@ -79,13 +79,12 @@ def provenance(method: str, stage: str, policy_file=None) -> dict:
     and the SHA-256 of its bytes."""
     import dataclasses
     import hashlib
-    from pathlib import Path
 
     from gsl_mujoco.autonomy import AutonomyConfig
 
     out = {"autonomy_config": dataclasses.asdict(AutonomyConfig())}
     if method == "sac":
-        path = Path(policy_file) if policy_file else shipped_policy_path(stage)
+        path = policy_path(stage, policy_file)
         out["policy_file"] = str(path)
         out["policy_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
     return out

@@ -38,6 +38,11 @@ def shipped_policy_path(stage: str) -> Path:
     return CHECKPOINT_DIR / f"{stage}.pt"
 
 
+def policy_path(stage: str, policy_file=None) -> Path:
+    """The policy file a SAC method loads: `policy_file`, else the one shipped for the stage."""
+    return Path(policy_file) if policy_file else shipped_policy_path(stage)
+
+
 def load_actor(path, device: str = "cpu"):
     """The actor of a policy file written by Trainer.export_policy."""
     import torch
@@ -70,7 +75,7 @@ def make_policy(method: str, stage: str = "stage1", policy_file=None, seed: int 
     if method == "random":
         rng = np.random.default_rng(seed)
         return lambda obs: rng.uniform(-1.0, 1.0, size=(len(obs), 3)).astype(np.float32)
-    return actor_policy(load_actor(policy_file or shipped_policy_path(stage), device), action, seed, device)
+    return actor_policy(load_actor(policy_path(stage, policy_file), device), action, seed, device)
 
 
 def planner_command(states, cfg=None):
