@@ -19,7 +19,8 @@ for spec in "${RUNS[@]}"; do
     ${policy:+--policy-file "$policy"} --json "$OUT/$name.json" > "$OUT/$name.txt" 2>&1 &
 done
 wait
-for f in "$OUT"/*.txt; do echo "== $f"; grep "^|" "$f" | sed -n 3p; done | tee -a "$LOG"
+# each job's Table I row; a job that failed leaves its last lines (its error) instead
+for f in "$OUT"/*.txt; do echo "== $f"; grep "^|" "$f" | sed -n 3p | grep . || tail -3 "$f"; done | tee -a "$LOG"
 rm -f "$OUT"/*.txt
 # traces are drawn at home from full runs only: keep the records small
 python3 - "$OUT" <<'PY'
