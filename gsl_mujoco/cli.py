@@ -45,8 +45,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .config import ConfigError
+
     try:
         return int(args._run(args) or 0)
+    except (ConfigError, FileNotFoundError) as err:      # bad input: its message names the field, no traceback
+        print(f"gsl {args.command}: error: {err}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

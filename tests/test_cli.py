@@ -35,3 +35,10 @@ def test_episode_options_are_shared_and_checked(capsys):
 def test_train_rejects_evaluations_that_do_not_fill_the_plume_worlds(capsys):
     assert cli.main(["train", "--eval-episodes", "6", "--eval-drones-per-plume", "4"]) == 2
     assert "--eval-episodes = 6 must be a multiple of --eval-drones-per-plume = 4" in capsys.readouterr().err
+
+
+def test_bad_input_is_one_error_line_not_a_traceback(capsys, tmp_path):
+    missing = tmp_path / "nope.pt"
+    assert cli.main(["eval", "--method", "sac", "--policy-file", str(missing), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"gsl eval: error: policy file {missing} does not exist" in err and "Traceback" not in err
