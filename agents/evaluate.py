@@ -73,16 +73,18 @@ def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: i
     return records
 
 
-def provenance(method: str, stage: str, policy_file=None) -> dict:
-    """What an evaluation ran with, for its JSON: every onboard constant (the default AutonomyConfig;
-    the mission sets only the flight band and v_max from the stage) and, for a SAC policy, the file
-    and the SHA-256 of its bytes."""
+def provenance(method: str, stage: str, policy_file=None, overrides: dict | None = None) -> dict:
+    """What an evaluation ran with, for its JSON: every onboard constant (the default AutonomyConfig
+    with the `overrides` of ``--set``; the mission sets only the flight band and v_max from the stage),
+    the overrides themselves and, for a SAC policy, the file and the SHA-256 of its bytes."""
     import dataclasses
     import hashlib
 
     from gsl_mujoco.autonomy import AutonomyConfig
+    from gsl_mujoco.config.overrides import apply_overrides
 
-    out = {"autonomy_config": dataclasses.asdict(AutonomyConfig())}
+    out = {"autonomy_config": dataclasses.asdict(apply_overrides(AutonomyConfig(), overrides)),
+           "overrides": dict(overrides or {})}
     if method == "sac":
         path = policy_path(stage, policy_file)
         out["policy_file"] = str(path)

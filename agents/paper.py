@@ -114,15 +114,18 @@ def slug(label: str) -> str:
 
 def evaluate_configuration(out: Path, label: str, method: str, stage: int, episodes: int, seed: int,
                            vehicle: str, batch: int, device: str, policy_dir=None, progress: bool = True,
-                           drones_per_plume: int = 1, action: str = "sample", workers: int = 1) -> dict:
-    """Fly one configuration and store it as out/<slug>.json (records + summary)."""
+                           drones_per_plume: int = 1, action: str = "sample", workers: int = 1,
+                           overrides: dict | None = None) -> dict:
+    """Fly one configuration and store it as out/<slug>.json (records + summary); `overrides`: the
+    onboard constants changed by ``--set``."""
     policy_file = Path(policy_dir) / f"stage{stage}.pt" if (policy_dir and method == "sac") else None
     records = run_episodes(method, f"stage{stage}", episodes, seed, vehicle, batch, policy_file, device,
-                           progress=progress, drones_per_plume=drones_per_plume, action=action, workers=workers)
+                           progress=progress, drones_per_plume=drones_per_plume, action=action, workers=workers,
+                           mission_kwargs={"autonomy_overrides": overrides} if overrides else None)
     result = {"label": label, "method": method, "stage": stage, "episodes": episodes, "seed": seed,
               "vehicle": vehicle, "drones_per_plume": drones_per_plume,
               "action": action if method == "sac" else None, "summary": summarize(records),
-              **provenance(method, f"stage{stage}", policy_file), "records": records}
+              **provenance(method, f"stage{stage}", policy_file, overrides), "records": records}
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / f".{slug(label)}.json.tmp"
     tmp.write_text(json.dumps(result, indent=1))
@@ -151,11 +154,11 @@ def report(out: Path, baseline_stage: int, horizon: int = 2000) -> dict:
 def regenerate(out: Path, episodes: int = 100, stages=(1, 2, 3), baseline_stage: int = 2, seed: int = 0,
                vehicle: str = "kinematic", batch: int = 16, device: str = "cpu", policy_dir=None,
                progress: bool = True, only=None, drones_per_plume: int = 1, action: str = "sample",
-               workers: int = 1) -> dict:
+               workers: int = 1, overrides: dict | None = None) -> dict:
     """Evaluate the configurations (all, or the labels in `only`), then write the report."""
     for label, method, stage in configurations(stages, baseline_stage):
         if only and label not in only:
             continue
         evaluate_configuration(out, label, method, stage, episodes, seed, vehicle, batch, device, policy_dir,
-                               progress, drones_per_plume, action, workers)
+                               progress, drones_per_plume, action, workers, overrides)
     return report(out, baseline_stage)

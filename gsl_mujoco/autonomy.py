@@ -153,8 +153,9 @@ class Onboard:
             self.d_kl = np.where(valid, window_mismatch(self.mle.window(), theta_mle, self.forward, cfg.kl), 0.0)
         with t("supervisor"):
             if self.use_pf:
+                fusing = tracking & valid if cfg.supervisor.pf_fusion == "mle_valid" else tracking
                 self.theta_hat, self.w_fuse = self.supervisor.fuse(theta_mle, self.pf.estimate, self.d_kl,
-                                                                   tracking)
+                                                                   fusing)
             else:
                 self.theta_hat, self.w_fuse = theta_mle, np.zeros(self.nworld)
 

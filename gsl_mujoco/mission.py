@@ -22,6 +22,7 @@ import numpy as np
 from .autonomy import AutonomyConfig, Onboard
 from .config import ConfigError, PlumeConfig, RewardConfig, TaskConfig, stage_config
 from .config._validate import check_int
+from .config.overrides import apply_overrides
 from .plume.world import PlumeWorld
 from .rewards import posterior_shift, step_reward
 from .scene import build_model, sample_episode, sample_spawn
@@ -39,7 +40,8 @@ class Mission:
                  method: str = "sac", vehicle: str | None = None, device: str = "cpu", seed: int = 0,
                  seeds=None, autoreset: bool = True, plume_period: int | None = None,
                  plume_cfg: PlumeConfig | None = None, autonomy_cfg: AutonomyConfig | None = None,
-                 reward_cfg: RewardConfig | None = None, model=None, profile: bool = False):
+                 reward_cfg: RewardConfig | None = None, model=None, profile: bool = False,
+                 autonomy_overrides: dict | None = None):
         check_int("nplume", nplume, 1)
         check_int("drones_per_plume", drones_per_plume, 1)
         task = stage if isinstance(stage, TaskConfig) else stage_config(stage)
@@ -55,7 +57,9 @@ class Mission:
         self.plume_period = int(plume_period or task.episode_steps)
         check_int("plume_period", self.plume_period, 1)
         self.reward_cfg = reward_cfg or RewardConfig()
-        self.autonomy_cfg = autonomy_cfg or AutonomyConfig(flight_band=tuple(task.flight_band), v_max=task.v_max)
+        self.autonomy_cfg = apply_overrides(
+            autonomy_cfg or AutonomyConfig(flight_band=tuple(task.flight_band), v_max=task.v_max),
+            autonomy_overrides)
         self.plume = PlumeWorld(self.plume_cfg, self.nplume, device)
         self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=0)
         if model is None and task.vehicle == "quadrotor":     # the quadrotor flies in the MJCF scene

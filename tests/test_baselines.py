@@ -118,3 +118,15 @@ def test_provenance_names_the_constants_and_the_policy_bytes():
     path = shipped_policy_path("stage1")
     assert sac["policy_file"] == str(path)
     assert sac["policy_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    tuned = provenance("emgr-pf-kl", "stage1", overrides={"supervisor.d_sigma": "30"})
+    assert tuned["autonomy_config"]["supervisor"]["d_sigma"] == 30.0
+    assert tuned["overrides"] == {"supervisor.d_sigma": "30"} and base["overrides"] == {}
+
+
+def test_overrides_reach_the_flying_stack_on_top_of_the_stage():
+    from gsl_mujoco.mission import Mission
+
+    m = Mission("stage2", method="emgr-pf-kl", autonomy_overrides={"supervisor.pf_fusion": "mle_valid",
+                                                                   "pf.intermittency": "0.2"})
+    assert m.onboard.cfg.supervisor.pf_fusion == "mle_valid" and m.onboard.pf.cfg.intermittency == 0.2
+    assert m.onboard.cfg.flight_band == tuple(m.task.flight_band) and m.onboard.cfg.v_max == m.task.v_max

@@ -6,6 +6,17 @@ def comma_ints(text: str) -> tuple:
     return tuple(int(t) for t in text.split(",") if t.strip())
 
 
+def autonomy_overrides(args) -> dict:
+    """The --set overrides of an episode command, checked against AutonomyConfig before any flight
+    (a bad name or value fails here, with the field and what is allowed)."""
+    from gsl_mujoco.autonomy import AutonomyConfig
+    from gsl_mujoco.config.overrides import apply_overrides, parse_overrides
+
+    overrides = parse_overrides(args.set)
+    apply_overrides(AutonomyConfig(), overrides)
+    return overrides
+
+
 def add_episode_arguments(parser) -> None:
     """The options of every command that flies evaluation episodes (gsl eval, gsl paper)."""
     parser.add_argument("--seed", type=int, default=0)
@@ -18,3 +29,6 @@ def add_episode_arguments(parser) -> None:
     parser.add_argument("--drones-per-plume", type=int, default=1,
                         help="episodes sharing one plume world (1: the paper's setting; more is cheaper "
                              "where no GPU runs the plume; episodes and batch must be multiples)")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="change an onboard constant of AutonomyConfig for this run, e.g. "
+                             "supervisor.d_sigma=30 or pf.intermittency=0.3 (repeatable; recorded in the JSON)")

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from . import add_episode_arguments, comma_ints
+from . import add_episode_arguments, autonomy_overrides, comma_ints
 
 NAME = "eval"
 HELP = "evaluate a method (emgr, emgr-pf-kl, sac, hint, random) on a stage: Table I/II rows and JSON"
@@ -44,10 +44,12 @@ def run(args) -> int:
         print(f"--episodes = {args.episodes} must be >= 1", file=sys.stderr)
         return 2
     stage = f"stage{args.stage}"
+    overrides = autonomy_overrides(args)
     records = run_episodes(args.method, stage, args.episodes, args.seed, args.vehicle, args.batch,
                            args.policy_file, args.device, progress=not args.no_progress,
                            drones_per_plume=args.drones_per_plume, action=args.action,
-                           workers=args.workers, episode_ids=args.episode_ids)
+                           workers=args.workers, episode_ids=args.episode_ids,
+                           mission_kwargs={"autonomy_overrides": overrides} if overrides else None)
     summary = summarize(records)
     label = f"{args.method} ({stage}, {args.vehicle})"
     t1, t2 = table_rows(label, summary)
@@ -55,7 +57,7 @@ def run(args) -> int:
     if args.json is not None:
         out = {"method": args.method, "stage": stage, "vehicle": args.vehicle, "seed": args.seed,
                "drones_per_plume": args.drones_per_plume, "action": args.action, **summary,
-               **provenance(args.method, stage, args.policy_file), "records": records}
+               **provenance(args.method, stage, args.policy_file, overrides), "records": records}
         args.json.parent.mkdir(parents=True, exist_ok=True)
         tmp = args.json.with_name(f".{args.json.name}.tmp")
         tmp.write_text(json.dumps(out, indent=1))

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from . import add_episode_arguments, comma_ints
+from . import add_episode_arguments, autonomy_overrides, comma_ints
 
 NAME = "paper"
 HELP = "evaluate the paper's five configurations; write Tables I-II (Markdown, JSON) and Figs. 3-4"
@@ -55,7 +55,7 @@ def run(args) -> int:
         result = regenerate(args.out, args.episodes, args.stages, args.baseline_stage, args.seed, args.vehicle,
                             args.batch, args.device, args.policy_dir, progress=not args.no_progress, only=only,
                             drones_per_plume=args.drones_per_plume, action=args.action,
-                            workers=args.workers)
+                            workers=args.workers, overrides=autonomy_overrides(args))
     print(result["markdown"])
     print(f"wrote {result['tables']}, {result['json']}, " + ", ".join(result["figures"]))
     return 0

@@ -121,6 +121,11 @@ class ParticleFilterConfig:
     # 18.8 / 8.1 m; rel 1: ~30 / ~19 m (a large relative part makes over-predicting hypotheses cheap).
     model_error_abs: float = 1e-4        # [kg/m^3]
     model_error_rel: float = 0.1         # [-]
+    # Plume intermittency (ours): probability that the sensor sits in a gap between the instantaneous
+    # puffs, where it reads only b + noise whatever the mean plume predicts. 0 = Eq. (pf_update)'s Gaussian.
+    # With eps > 0 one non-detection costs a hypothesis at most -ln(eps) nats, so a void in the plume no
+    # longer outweighs the detections that located it.
+    intermittency: float = 0.0           # [-]
     # Jitter after resampling: per axis std = max(jitter_min, jitter_scale * weighted particle std)
     # (ours: a shrunk kernel as in regularised PFs, with a floor so the cloud never freezes).
     jitter_scale: float = 0.1            # [-]
@@ -147,6 +152,7 @@ class ParticleFilterConfig:
         check_range("ess_threshold", self.ess_threshold, 0.0, 1.0)
         check_range("model_error_abs", self.model_error_abs, 0.0)
         check_range("model_error_rel", self.model_error_rel, 0.0)
+        check_range("intermittency", self.intermittency, 0.0, 1.0, hi_open=True)
         check_range("jitter_scale", self.jitter_scale, 0.0)
         check_range("jitter_min", self.jitter_min, 0.0)
         check_range("forgetting", self.forgetting, 0.0, 1.0, lo_open=True)

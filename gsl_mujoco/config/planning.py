@@ -13,9 +13,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ._validate import check_int, check_positive, check_range
+from ._validate import check_choice, check_int, check_positive, check_range
 
-__all__ = ["EMGRConfig", "SearchConfig", "SupervisorConfig", "StateConfig"]
+__all__ = ["EMGRConfig", "SearchConfig", "SupervisorConfig", "StateConfig", "PF_FUSION"]
+
+PF_FUSION = ("phase1", "mle_valid")    # SupervisorConfig.pf_fusion
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,11 @@ class SupervisorConfig:
     # shipped policies (trained at 5 m) gave 89 / 77 / 71 % (Stages 1-3) at 30 m instead of 88 / 80 / 79 %,
     # and a curriculum retrained at 30 m did no better (bench/results/cur30_cpu/).
     d_sigma: float = 5.0
+    # Which tracking steps fuse the PF, Eq. (fusion)'s "when the particle filter is active" (ours):
+    # "phase1": every Phase 1 step; "mle_valid": only while the MLE window holds min_detections
+    # detections. Once the plume is lost the PF, fed only non-detections, drifts away from wherever the
+    # drone looked (and the drone chases it); with "mle_valid" theta_hat then holds the last valid MLE.
+    pf_fusion: str = "phase1"
     sigma_scale: float = 1.0      # sigmoid argument is (d - d_sigma) / sigma_scale [m] (paper: unit logistic in m)
     # Eq. (w_kl): onset at D_KL = b_kl / kappa_kl = 0.25 nat (above the 0.1 nat of a noisy but correct model);
     # independent buffers (1.6 nat) give omega_kl = 0.80, mismatched peaks (3.7 nat) 0.98. ours.
@@ -159,6 +166,7 @@ class SupervisorConfig:
     def __post_init__(self):
         check_range("d_sigma", self.d_sigma, 0.0)
         check_positive("sigma_scale", self.sigma_scale)
+        check_choice("pf_fusion", self.pf_fusion, PF_FUSION)
         check_range("kappa_kl", self.kappa_kl, 0.0)
         check_range("b_kl", self.b_kl, 0.0)
         check_range("d_0", self.d_0, 0.0)
