@@ -54,6 +54,7 @@ class TrainSettings:
     # from a checkpoint): see warm_start_on_hint.
     bc_steps: int = 0
     sac: dict = field(default_factory=dict)   # overrides of SACConfig fields
+    autonomy_overrides: dict = field(default_factory=dict)   # `--set` onboard constants (AutonomyConfig)
 
     def __post_init__(self):
         check_int("total_steps", self.total_steps, 1)

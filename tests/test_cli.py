@@ -42,3 +42,8 @@ def test_bad_input_is_one_error_line_not_a_traceback(capsys, tmp_path):
     assert cli.main(["eval", "--method", "sac", "--policy-file", str(missing), "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert f"gsl eval: error: policy file {missing} does not exist" in err and "Traceback" not in err
+    for cmd in ("eval", "paper", "train"):
+        assert cli.main([cmd, "--set", "supervisor.d_sigmaa=3", "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert f"gsl {cmd}: error: --set supervisor.d_sigmaa: SupervisorConfig has no field" in err
+        assert "Traceback" not in err

@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+from . import autonomy_overrides
+
 NAME = "train"
 HELP = "train the residual SAC agent (one stage, or --curriculum for stages 1-3); resumable"
 
@@ -44,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (Warp and numpy use the rest)")
     parser.add_argument("--report", action="store_true",
                         help="train nothing: write OUT/summary.json and OUT/curves.png from the run in --out")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="change an onboard constant of AutonomyConfig for training and its evaluations "
+                             "(as gsl eval --set; recorded in settings.json)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -54,23 +59,26 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
     from gsl_mujoco.envs.vector import GSLVectorEnv
 
     name = f"stage{stage}"
+    overrides = autonomy_overrides(args)
     sac = {k: v for k, v in (("learning_starts", args.learning_starts), ("updates_per_step", args.updates_per_step),
                              ("hidden", (args.hidden, args.hidden) if args.hidden else None),
                              ("critic_warmup", args.critic_warmup)) if v is not None}
     settings = TrainSettings(out=str(out), total_steps=args.total_steps, seed=args.seed, device=args.device,
                              eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                              checkpoint_every=args.checkpoint_every, label=name, bc_steps=args.bc_steps,
-                             init_from=str(init_from) if init_from else None, sac=sac)
+                             init_from=str(init_from) if init_from else None, sac=sac,
+                             autonomy_overrides=overrides)
+    stack = {"autonomy_overrides": overrides} if overrides else {}
 
     def make_env(seed):
         return GSLVectorEnv(name, num_plumes=args.plumes, drones_per_plume=args.drones_per_plume,
-                            vehicle=args.vehicle, device=args.device, seed=seed, workers=args.workers)
+                            vehicle=args.vehicle, device=args.device, seed=seed, workers=args.workers, **stack)
 
     def evaluate(agent, episodes):
         policy = actor_policy(agent.actor, args.eval_action, 10_000 + args.seed, agent.device)
         s = summarize(run_episodes("sac", name, episodes, seed=10_000 + args.seed, vehicle=args.vehicle,
                                    batch=episodes, device=args.device, progress=False, policy=policy,
-                                   drones_per_plume=args.eval_drones_per_plume))
+                                   drones_per_plume=args.eval_drones_per_plume, mission_kwargs=stack))
         return {k: v for k, v in s.items() if isinstance(v, (int, float))}
 
     trainer = Trainer(settings, make_env, evaluate, resume=args.resume and (out / "checkpoint.pt").is_file())
