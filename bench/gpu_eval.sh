@@ -14,7 +14,7 @@ LOG="$OUT/eval.log"
 IFS=';' read -r -a RUNS <<< "${EVALS:?set EVALS}"
 for spec in "${RUNS[@]}"; do
   IFS=':' read -r method stage policy sets <<< "$spec"
-  name="${method}_stage${stage}${policy:+_$(basename "$policy" .pt)}${sets:+_$(echo "$sets" | tr -c 'a-zA-Z0-9_.=\n' '-')}"
+  name="${method}_stage${stage}${policy:+_$(basename "$policy" .pt)}${sets:+_$(echo "$sets" | tr -c 'a-zA-Z0-9_.\n' '-')}"
   SET_ARGS=()
   IFS=',' read -r -a SET_LIST <<< "${sets:-}"
   for kv in "${SET_LIST[@]}"; do SET_ARGS+=(--set "$kv"); done

@@ -127,6 +127,6 @@ def test_overrides_reach_the_flying_stack_on_top_of_the_stage():
     from gsl_mujoco.mission import Mission
 
     m = Mission("stage2", method="emgr-pf-kl", autonomy_overrides={"supervisor.pf_fusion": "mle_valid",
-                                                                   "pf.intermittency": "0.2"})
-    assert m.onboard.cfg.supervisor.pf_fusion == "mle_valid" and m.onboard.pf.cfg.intermittency == 0.2
+                                                                   "pf.particles": "500"})
+    assert m.onboard.cfg.supervisor.pf_fusion == "mle_valid" and m.onboard.pf.particles.shape[1] == 500
     assert m.onboard.cfg.flight_band == tuple(m.task.flight_band) and m.onboard.cfg.v_max == m.task.v_max

@@ -172,25 +172,3 @@ def test_anchor_particles_are_drawn_around_the_anchor_with_little_mass():
     assert pf.weights[:, 850:].sum(axis=1) == pytest.approx([cfg.prior_mass] * 2)
     assert pf.weights.sum(axis=1) == pytest.approx([1.0, 1.0])
 
-
-def test_intermittency_bounds_what_one_non_detection_costs():
-    """With eps > 0 a reading of b alone costs a hypothesis that predicts gas at most -ln(eps) nats
-    against one that predicts none; eps = 0 is Eq. (pf_update)'s Gaussian (with the model error)."""
-    r, wind = np.array([[110.0, 60.0, 5.0]]), np.array([[1.5, 0.0, 0.0]])
-    src = np.array([[100.0, 60.0, 4.0], [200.0, 100.0, 4.0]])           # upwind in the plume / downwind
-    model = ForwardModel(PLUME)
-    c = model.at(r[:, None], wind, src[:1])[0, 0]
-    assert c > 2 * SENSOR.detection_threshold and model.at(r[:, None], wind, src[1:])[0, 0] < 1e-9
-    costs = {}
-    for eps in (0.0, 0.2):
-        pf = ParticleFilter(ParticleFilterConfig(particles=2, intermittency=eps), PLUME, 1, seed=0)
-        pf.particles[0] = src
-        ll = pf.log_likelihood(np.array([SENSOR.bias]), r, wind)[0]
-        costs[eps] = ll[1] - ll[0]
-    cfg = ParticleFilterConfig()
-    var0 = SENSOR.noise_std ** 2 + cfg.model_error_abs ** 2
-    var = var0 + (cfg.model_error_rel * c) ** 2
-    gauss = 0.5 * c * c / var + 0.5 * np.log(var / var0)                # -ln N(0; c, var) + ln N(0; 0, var0)
-    assert costs[0.0] == pytest.approx(gauss, rel=1e-9) and gauss > 5.0
-    assert costs[0.2] == pytest.approx(-np.log(0.8 * np.exp(-gauss) + 0.2), rel=1e-9)
-    assert costs[0.2] < -np.log(0.2)

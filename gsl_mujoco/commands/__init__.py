@@ -31,4 +31,4 @@ def add_episode_arguments(parser) -> None:
                              "where no GPU runs the plume; episodes and batch must be multiples)")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                         help="change an onboard constant of AutonomyConfig for this run, e.g. "
-                             "supervisor.d_sigma=30 or pf.intermittency=0.3 (repeatable; recorded in the JSON)")
+                             "supervisor.d_sigma=30 or pf.particles=4000 (repeatable; recorded in the JSON)")

@@ -121,11 +121,6 @@ class ParticleFilterConfig:
     # 18.8 / 8.1 m; rel 1: ~30 / ~19 m (a large relative part makes over-predicting hypotheses cheap).
     model_error_abs: float = 1e-4        # [kg/m^3]
     model_error_rel: float = 0.1         # [-]
-    # Plume intermittency (ours): probability that the sensor sits in a gap between the instantaneous
-    # puffs, where it reads only b + noise whatever the mean plume predicts. 0 = Eq. (pf_update)'s Gaussian.
-    # With eps > 0 one non-detection costs a hypothesis at most -ln(eps) nats, so a void in the plume no
-    # longer outweighs the detections that located it.
-    intermittency: float = 0.0           # [-]
     # Jitter after resampling: per axis std = max(jitter_min, jitter_scale * weighted particle std)
     # (ours: a shrunk kernel as in regularised PFs, with a floor so the cloud never freezes).
     jitter_scale: float = 0.1            # [-]
@@ -139,7 +134,10 @@ class ParticleFilterConfig:
     # the uniform prior and, when the update is given an anchor (the onboard stack passes the MLE,
     # the "competing yet complementary" estimate of III-A-2), anchor_fraction are drawn around it with
     # std anchor_std per axis. Together they carry only prior_mass of the weight, so they barely move
-    # the estimate (nor the W1 reward) but let the filter find a mode it has lost.
+    # the estimate (nor the W1 reward) but let the filter find a mode it has lost. Their cost: a prior draw is
+    # never charged for the detections before its resampling, so in a void (non-detections where the mean
+    # plume predicts gas) it outweighs the particles at the source within a few steps and the estimate jumps
+    # 40-90 m (synthetic survey then void, 1200 steps; 7-12 m without them). SupervisorConfig.pf_fusion.
     prior_fraction: float = 0.05         # [-]
     anchor_fraction: float = 0.05        # [-]
     anchor_std: float = 3.0              # [m] (ours: below d_conv = 5 m)
@@ -152,7 +150,6 @@ class ParticleFilterConfig:
         check_range("ess_threshold", self.ess_threshold, 0.0, 1.0)
         check_range("model_error_abs", self.model_error_abs, 0.0)
         check_range("model_error_rel", self.model_error_rel, 0.0)
-        check_range("intermittency", self.intermittency, 0.0, 1.0, hi_open=True)
         check_range("jitter_scale", self.jitter_scale, 0.0)
         check_range("jitter_min", self.jitter_min, 0.0)
         check_range("forgetting", self.forgetting, 0.0, 1.0, lo_open=True)

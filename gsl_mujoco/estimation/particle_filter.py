@@ -3,7 +3,8 @@
 Log-domain importance weights, ESS = 1 / sum w^2, systematic resampling with Gaussian jitter when
 ESS < threshold * N_p, estimate = weighted mean, entropy H = -sum w ln w; batched over worlds.
 Two additions of ours keep the filter able to recover from a wrong mode (see ParticleFilterConfig):
-fading memory (old log-weights are scaled by `forgetting`) and a few light particles redrawn from the prior and around an anchor estimate at each resampling.
+fading memory (old log-weights are scaled by `forgetting`) and a few light particles redrawn from
+the prior and around an anchor estimate at each resampling.
 """
 from __future__ import annotations
 
@@ -33,11 +34,6 @@ def systematic_resample(weights: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     offset = np.arange(W)[:, None]
     flat = np.searchsorted((cum + offset).ravel(), (u + offset).ravel(), side="right")
     return np.minimum(flat.reshape(W, n) - offset * n, n - 1)
-
-
-def _log_gauss(res, var):
-    """ln N(res; 0, var), elementwise."""
-    return -0.5 * res * res / var - 0.5 * np.log(2.0 * math.pi * var)
 
 
 class ParticleFilter:
@@ -117,17 +113,14 @@ class ParticleFilter:
 
     def log_likelihood(self, y, r, wind) -> np.ndarray:
         """ln p(y | theta_i) (W,Np): Eq. (pf_update)'s Gaussian on y - b - C(r; theta_i) with
-        sigma^2 = sigma_e^2 + model_error_abs^2 + (model_error_rel C)^2 (per particle); with
-        intermittency eps > 0 the mixture (1 - eps) N(y - b; C, sigma^2) + eps N(y - b; 0, sigma_0^2)."""
+        sigma^2 = sigma_e^2 + model_error_abs^2 + (model_error_rel C)^2 (per particle)."""
         c = self.forward.predict(r[:, None, :], wind, self.particles)[:, :, 0]          # (W,Np)
-        s, cfg = self.sensor_cfg, self.cfg
-        var0 = s.noise_std ** 2 + cfg.model_error_abs ** 2
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        s = self.sensor_cfg
+        var = s.noise_std ** 2 + self.cfg.model_error_abs ** 2 + (self.cfg.model_error_rel * c) ** 2
+        var = np.maximum(var, 1e-30)
+        with np.errstate(over="ignore", invalid="ignore"):
             res = (y[:, None] - s.bias) - c
-            ll = _log_gauss(res, np.maximum(var0 + (cfg.model_error_rel * c) ** 2, 1e-30))
-            if cfg.intermittency > 0.0:
-                gap = _log_gauss((y[:, None] - s.bias) * np.ones_like(c), max(var0, 1e-30))
-                ll = np.logaddexp(np.log1p(-cfg.intermittency) + ll, np.log(cfg.intermittency) + gap)
+            ll = -0.5 * res * res / var - 0.5 * np.log(2.0 * math.pi * var)
         return np.where(np.isnan(ll), -np.inf, ll)
 
     def update(self, y, r, wind, mask=None, anchor=None) -> None:
