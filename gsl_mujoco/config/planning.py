@@ -138,6 +138,10 @@ class SupervisorConfig:
     # "phase1": every Phase 1 step; "mle_valid": only while the MLE window holds min_detections
     # detections. Once the plume is lost the PF, fed only non-detections, drifts away from wherever the
     # drone looked (and the drone chases it); with "mle_valid" theta_hat then holds the last valid MLE.
+    # Measured (bench/results/gate_h200/, H200, 100 episodes per row, the README's scenes): MLE+EMGR+PF+KL on
+    # Stage 1 84 % (phase1, 5 m), 89 % (mle_valid, 5 m), 98 % (mle_valid, d_sigma 30 m; Stage 2 86 %), the
+    # planner's command through the SAC stack 97 %; the shipped policies (trained with phase1 at 5 m) give
+    # 92 / 76 / 71 % with mle_valid at 30 m against 88 / 80 / 79 % as trained, so the default stays phase1.
     pf_fusion: str = "phase1"
     sigma_scale: float = 1.0      # sigmoid argument is (d - d_sigma) / sigma_scale [m] (paper: unit logistic in m)
     # Eq. (w_kl): onset at D_KL = b_kl / kappa_kl = 0.25 nat (above the 0.1 nat of a noisy but correct model);
