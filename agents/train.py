@@ -28,7 +28,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from gsl_mujoco.config import SACConfig
+from gsl_mujoco.config import ConfigError, SACConfig
 from gsl_mujoco.config._validate import check_int, check_positive
 
 from .policies import planner_command
@@ -171,6 +171,12 @@ class Trainer:
     def _resume(self) -> None:
         if not self.ckpt_path.is_file() or not self.progress_path.is_file():
             raise FileNotFoundError(f"--resume {self.out}: no checkpoint.pt/progress.json there to resume")
+        stored = self.out / "settings.json"
+        if stored.is_file():
+            before = json.loads(stored.read_text())["settings"].get("autonomy_overrides", {})
+            if before != self.settings.autonomy_overrides:
+                raise ConfigError(f"--resume {self.out}: the run was trained with --set {before}, not "
+                                  f"{self.settings.autonomy_overrides}; resume it with the same onboard constants")
         ckpt = self.agent.load(self.ckpt_path, self.buffer)
         self.rng.bit_generator.state = ckpt["numpy_rng"]
         self.progress = json.loads(self.progress_path.read_text())

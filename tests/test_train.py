@@ -51,6 +51,16 @@ def test_resume_continues_with_nothing_lost(tmp_path):
     assert json.loads((tmp_path / "run" / "progress.json").read_text())["resumed"] == 1
 
 
+def test_resume_with_other_onboard_constants_is_a_clear_error(tmp_path):
+    from gsl_mujoco.config import ConfigError
+
+    gate = {"supervisor.pf_fusion": "mle_valid"}
+    Trainer(settings(tmp_path, 100, autonomy_overrides=gate), pendulum_vec).run(progress_bar=False)
+    with pytest.raises(ConfigError, match="trained with --set .*mle_valid.*, not {}"):
+        Trainer(settings(tmp_path, 200), pendulum_vec, resume=True)
+    assert Trainer(settings(tmp_path, 200, autonomy_overrides=gate), pendulum_vec, resume=True).progress["steps"] == 100
+
+
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         Trainer(settings(tmp_path, 10), pendulum_vec, resume=True)

@@ -29,6 +29,11 @@ def add_episode_arguments(parser) -> None:
     parser.add_argument("--drones-per-plume", type=int, default=1,
                         help="episodes sharing one plume world (1: the paper's setting; more is cheaper "
                              "where no GPU runs the plume; episodes and batch must be multiples)")
+    add_set_argument(parser, "this run (recorded in the JSON)")
+
+
+def add_set_argument(parser, scope: str) -> None:
+    """--set SECTION.FIELD=VALUE (repeatable): onboard constants of AutonomyConfig for `scope`."""
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
-                        help="change an onboard constant of AutonomyConfig for this run, e.g. "
-                             "supervisor.d_sigma=30 or pf.particles=4000 (repeatable; recorded in the JSON)")
+                        help=f"change an onboard constant of AutonomyConfig for {scope}, e.g. "
+                             "supervisor.d_sigma=30 or pf.particles=4000 (repeatable)")

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from . import autonomy_overrides
+from . import add_set_argument, autonomy_overrides
 
 NAME = "train"
 HELP = "train the residual SAC agent (one stage, or --curriculum for stages 1-3); resumable"
@@ -46,9 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (Warp and numpy use the rest)")
     parser.add_argument("--report", action="store_true",
                         help="train nothing: write OUT/summary.json and OUT/curves.png from the run in --out")
-    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
-                        help="change an onboard constant of AutonomyConfig for training and its evaluations "
-                             "(as gsl eval --set; recorded in settings.json)")
+    add_set_argument(parser, "training and its evaluations (recorded in settings.json)")
     parser.add_argument("--no-progress", action="store_true")
 
 
