@@ -145,7 +145,11 @@ class ParticleFilterConfig:
     # "fixed": the defensive particles share prior_mass whatever the data; "window" (ours): each is also
     # scaled by exp(min(0, L_j - L_bulk)), its log-likelihood over the MLE's window (ages weighted
     # forgetting^age) against the resampled particles' (log-mean-exp), so only draws that explain the
-    # recent measurements as well as the posterior keep their share.
+    # recent measurements as well as the posterior keep their share. Measured: a synthetic survey with 70 %
+    # intermittent detections ends 7.9 m from the source instead of 76 m, but a void longer than the window
+    # still moves the estimate 28-45 m; CPU replays of the 16 Stage 1 scenes MLE+EMGR+PF+KL failed on the
+    # H200: 13/16 succeed against 11/16 ("fixed") and 14/16 with SupervisorConfig.pf_fusion = "mle_valid"
+    # (bench/results/gate_cpu/). Costs ~10 ms per resampling of one world (400 draws x 200 samples).
     defensive_weights: str = "fixed"
     # Bins over the bounds for ParticleFilter.spatial_entropy (ours: the MLE's coarse cells).
     entropy_bins: tuple = (32, 16, 4)
