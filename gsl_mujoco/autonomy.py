@@ -140,11 +140,9 @@ class Onboard:
             self.mle.add(y, r, wind, mask=enters)
             u_f = self.mle.filtered_wind
             theta_mle, valid = self.mle.estimate()
-            window = self.mle.window()
         if self.use_pf:
             with t("pf"):
-                self.pf.update(y, r, u_f, mask=enters, anchor=np.where(valid[:, None], theta_mle, np.nan),
-                               window=window)
+                self.pf.update(y, r, u_f, mask=enters, anchor=np.where(valid[:, None], theta_mle, np.nan))
         # Phase switch: plume detected and an estimate available.
         start = (~tracking) & det & valid
         self.phase[start] = 1
@@ -152,7 +150,7 @@ class Onboard:
         self.phase1_steps[tracking] += 1
 
         with t("kl"):
-            self.d_kl = np.where(valid, window_mismatch(window, theta_mle, self.forward, cfg.kl), 0.0)
+            self.d_kl = np.where(valid, window_mismatch(self.mle.window(), theta_mle, self.forward, cfg.kl), 0.0)
         with t("supervisor"):
             if self.use_pf:
                 fusing = tracking & valid if cfg.supervisor.pf_fusion == "mle_valid" else tracking

@@ -171,35 +171,3 @@ def test_anchor_particles_are_drawn_around_the_anchor_with_little_mass():
     assert near[1, 850:950].mean() < 0.05                  # world 1 has no anchor: prior draws instead
     assert pf.weights[:, 850:].sum(axis=1) == pytest.approx([cfg.prior_mass] * 2)
     assert pf.weights.sum(axis=1) == pytest.approx([1.0, 1.0])
-
-
-
-def test_window_weights_charge_fresh_particles_for_the_recent_data():
-    """defensive_weights = "window": fresh draws are weighed by the window's measurements, so draws
-    that contradict its detections get no share, draws that explain them keep theirs; "fixed" gives
-    every defensive block prior_mass."""
-    wind = np.array([[1.5, 0.0, 0.0]] * 2)
-    model = ForwardModel(PLUME)
-    src = np.array([[100.0, 60.0, 4.0]] * 2)
-    path = [np.array([[100.0 + s, 60.0 + c, 5.0]] * 2) for s in (8.0, 16.0, 30.0) for c in np.linspace(-12, 12, 9)]
-    ys = [model.at(r[:, None], wind, src)[:, 0] + SENSOR.bias for r in path]
-    window = {"y": np.stack(ys, 1), "r": np.stack(path, 1), "wind": np.repeat(wind[:, None], len(path), 1),
-              "mask": np.ones((2, len(path)), bool)}
-    anchor = np.array([[100.0, 60.0, 4.0], [40.0, 100.0, 8.0]])          # at the source / far off the plume
-    blocks = {}
-    for rule in ("fixed", "window"):
-        cfg = ParticleFilterConfig(prior_fraction=0.0, anchor_fraction=0.1, anchor_std=0.5, defensive_weights=rule)
-        pf = ParticleFilter(cfg, PLUME, nworld=2, seed=5)
-        for _ in range(2):
-            for r, y in zip(path, ys):
-                pf.update(y, r, wind)
-        assert np.all(np.linalg.norm(pf.estimate - src, axis=1) < 5.0)
-        pf._resample(np.array([0, 1]), anchor)
-        if rule == "window":
-            pf._charge_defensive(np.array([0, 1]), window)
-        blocks[rule] = pf.weights[:, -200:].sum(axis=1)
-        np.testing.assert_allclose(pf.weights.sum(axis=1), 1.0)
-    print("defensive mass", blocks)
-    np.testing.assert_allclose(blocks["fixed"], cfg.prior_mass)
-    assert blocks["window"][1] < 1e-9 * cfg.prior_mass                  # contradicts the detections
-    assert blocks["window"][0] > 1e-3 * cfg.prior_mass                  # explains them: keeps a share

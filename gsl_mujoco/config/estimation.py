@@ -142,15 +142,6 @@ class ParticleFilterConfig:
     anchor_fraction: float = 0.05        # [-]
     anchor_std: float = 3.0              # [m] (ours: below d_conv = 5 m)
     prior_mass: float = 1e-3             # [-]
-    # "fixed": the defensive particles share prior_mass whatever the data; "window" (ours): each is also
-    # scaled by exp(min(0, L_j - L_bulk)), its log-likelihood over the MLE's window (ages weighted
-    # forgetting^age) against the resampled particles' (log-mean-exp), so only draws that explain the
-    # recent measurements as well as the posterior keep their share. Measured: a synthetic survey with 70 %
-    # intermittent detections ends 7.9 m from the source instead of 76 m, but a void longer than the window
-    # still moves the estimate 28-45 m; CPU replays of the 16 Stage 1 scenes MLE+EMGR+PF+KL failed on the
-    # H200: 13/16 succeed against 11/16 ("fixed") and 14/16 with SupervisorConfig.pf_fusion = "mle_valid"
-    # (bench/results/gate_cpu/). Costs ~10 ms per resampling of one world (400 draws x 200 samples).
-    defensive_weights: str = "fixed"
     # Bins over the bounds for ParticleFilter.spatial_entropy (ours: the MLE's coarse cells).
     entropy_bins: tuple = (32, 16, 4)
 
@@ -166,7 +157,6 @@ class ParticleFilterConfig:
         check_range("anchor_fraction", self.anchor_fraction, 0.0, 1.0 - self.prior_fraction, hi_open=True)
         check_range("anchor_std", self.anchor_std, 0.0)
         check_range("prior_mass", self.prior_mass, 0.0, 1.0, hi_open=True)
-        check_choice("defensive_weights", self.defensive_weights, ("fixed", "window"))
         check_vector("entropy_bins", self.entropy_bins, 3)
         for i, n in enumerate(self.entropy_bins):
             check_int(f"entropy_bins[{i}]", n, 1, 1000)

@@ -112,28 +112,23 @@ class ParticleFilter:
         self.resampled[idx] = False
 
     def log_likelihood(self, y, r, wind) -> np.ndarray:
-        """ln p(y | theta_i) (W,Np) of the particles for one measurement y (W,) at r (W,3)."""
-        return self._log_likelihood(y[:, None], r[:, None, :], wind, self.particles)[:, :, 0]
-
-    def _log_likelihood(self, y, points, wind, thetas) -> np.ndarray:
-        """Eq. (pf_update)'s Gaussian on y - b - C(r; theta) with sigma^2 = sigma_e^2 + model_error_abs^2
-        + (model_error_rel C)^2: y (W,N) at points (W,N,3), wind (W,3) or (W,N,3), thetas (W,H,3) -> (W,H,N)."""
-        c = self.forward.predict(points, wind, thetas)
+        """ln p(y | theta_i) (W,Np): Eq. (pf_update)'s Gaussian on y - b - C(r; theta_i) with
+        sigma^2 = sigma_e^2 + model_error_abs^2 + (model_error_rel C)^2 (per particle)."""
+        c = self.forward.predict(r[:, None, :], wind, self.particles)[:, :, 0]          # (W,Np)
         s = self.sensor_cfg
         var = s.noise_std ** 2 + self.cfg.model_error_abs ** 2 + (self.cfg.model_error_rel * c) ** 2
         var = np.maximum(var, 1e-30)
         with np.errstate(over="ignore", invalid="ignore"):
-            res = (y[:, None, :] - s.bias) - c
+            res = (y[:, None] - s.bias) - c
             ll = -0.5 * res * res / var - 0.5 * np.log(2.0 * math.pi * var)
         return np.where(np.isnan(ll), -np.inf, ll)
 
-    def update(self, y, r, wind, mask=None, anchor=None, window=None) -> None:
+    def update(self, y, r, wind, mask=None, anchor=None) -> None:
         """Weigh by one measurement y (W,) at r (W,3) in wind (W,3) for the masked worlds, then
         resample those whose ESS fell below ess_threshold * N_p; `anchor` (W,3), optional, is where
-        the anchor particles of a resampling are drawn (rows with NaN draw none); `window`, optional,
-        the recent measurements (MLE.window()) that defensive_weights = "window" charges the fresh
-        particles for. A world whose likelihood is -inf (or NaN) for every particle keeps its
-        weights: the measurement explains nothing."""
+        the anchor particles of a resampling are drawn (rows with NaN draw none). A world whose
+        likelihood is -inf (or NaN) for every particle keeps its weights: the measurement explains
+        nothing."""
         y, r, wind = (np.asarray(a, dtype=float) for a in (y, r, wind))
         if y.shape != (self.nworld,) or r.shape != (self.nworld, 3) or wind.shape != (self.nworld, 3):
             raise ConfigError(f"y {y.shape}, r {r.shape}, wind {wind.shape} must be ({self.nworld},), "
@@ -155,8 +150,6 @@ class ParticleFilter:
         low = idx[ok][self.ess[idx[ok]] < self.cfg.ess_threshold * self.cfg.particles]
         if low.size:
             self._resample(low, None if anchor is None else np.asarray(anchor, dtype=float).reshape(-1, 3)[low])
-            if self.cfg.defensive_weights == "window" and window is not None:
-                self._charge_defensive(low, window)
 
     def _resample(self, idx: np.ndarray, anchor=None) -> None:
         """Systematic resampling of worlds idx with Gaussian jitter, clipped to the bounds; then the
@@ -191,26 +184,3 @@ class ParticleFilter:
             self.particles[w, n - n_def:] = fresh
         self.weights[idx, :n - n_def] = (1.0 - cfg.prior_mass) / (n - n_def)
         self.weights[idx, n - n_def:] = cfg.prior_mass / n_def
-
-    def _charge_defensive(self, idx: np.ndarray, window: dict) -> None:
-        """defensive_weights = "window": scale each fresh particle's weight by its likelihood over the
-        window (ages weighted forgetting^age) relative to the resampled particles', capped at 1, so a
-        draw that contradicts the recent detections cannot take over the posterior in a void."""
-        cfg, n = self.cfg, self.cfg.particles
-        n_def = int(round(cfg.prior_fraction * n)) + int(round(cfg.anchor_fraction * n))
-        if n_def == 0 or n_def >= n:
-            return
-        y, pts, wind, mask = (np.asarray(window[k])[idx] for k in ("y", "r", "wind", "mask"))
-        age = mask.sum(axis=1, keepdims=True) - 1 - np.arange(mask.shape[1])[None, :]      # oldest first
-        decay = np.where(mask, cfg.forgetting ** np.maximum(age, 0), 0.0)                  # (n,N)
-        bulk = self.particles[idx, : min(n_def, n - n_def)]                               # resampled draws
-        thetas = np.concatenate([self.particles[idx, n - n_def:], bulk], axis=1)
-        ll = self._log_likelihood(y, pts, wind, thetas)                                    # (n,H,N)
-        total = np.sum(np.where(decay[:, None, :] > 0, ll, 0.0) * decay[:, None, :], axis=2)
-        fresh, ref = total[:, :n_def], total[:, n_def:]
-        ref_lme = np.log(np.mean(np.exp(ref - ref.max(axis=1, keepdims=True)), axis=1)) + ref.max(axis=1)
-        scale = np.exp(np.minimum(0.0, fresh - ref_lme[:, None]))
-        scale = np.where(np.isfinite(scale), scale, 0.0)
-        w = self.weights[idx]
-        w[:, n - n_def:] *= scale
-        self.weights[idx] = w / w.sum(axis=1, keepdims=True)
