@@ -121,7 +121,7 @@ def evaluate_configuration(out: Path, label: str, method: str, stage: int, episo
     policy_file = Path(policy_dir) / f"stage{stage}.pt" if (policy_dir and method == "sac") else None
     records = run_episodes(method, f"stage{stage}", episodes, seed, vehicle, batch, policy_file, device,
                            progress=progress, drones_per_plume=drones_per_plume, action=action, workers=workers,
-                           mission_kwargs={"autonomy_overrides": overrides} if overrides else None)
+                           mission_kwargs={"autonomy_overrides": overrides})
     result = {"label": label, "method": method, "stage": stage, "episodes": episodes, "seed": seed,
               "vehicle": vehicle, "drones_per_plume": drones_per_plume,
               "action": action if method == "sac" else None, "summary": summarize(records),

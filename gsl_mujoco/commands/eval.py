@@ -49,7 +49,7 @@ def run(args) -> int:
                            args.policy_file, args.device, progress=not args.no_progress,
                            drones_per_plume=args.drones_per_plume, action=args.action,
                            workers=args.workers, episode_ids=args.episode_ids,
-                           mission_kwargs={"autonomy_overrides": overrides} if overrides else None)
+                           mission_kwargs={"autonomy_overrides": overrides})
     summary = summarize(records)
     label = f"{args.method} ({stage}, {args.vehicle})"
     t1, t2 = table_rows(label, summary)

@@ -66,7 +66,7 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
                              checkpoint_every=args.checkpoint_every, label=name, bc_steps=args.bc_steps,
                              init_from=str(init_from) if init_from else None, sac=sac,
                              autonomy_overrides=overrides)
-    stack = {"autonomy_overrides": overrides} if overrides else {}
+    stack = {"autonomy_overrides": overrides}
 
     def make_env(seed):
         return GSLVectorEnv(name, num_plumes=args.plumes, drones_per_plume=args.drones_per_plume,

@@ -15,9 +15,7 @@ from dataclasses import dataclass
 
 from ._validate import check_choice, check_int, check_positive, check_range
 
-__all__ = ["EMGRConfig", "SearchConfig", "SupervisorConfig", "StateConfig", "PF_FUSION"]
-
-PF_FUSION = ("phase1", "mle_valid")    # SupervisorConfig.pf_fusion
+__all__ = ["EMGRConfig", "SearchConfig", "SupervisorConfig", "StateConfig"]
 
 
 @dataclass(frozen=True)
@@ -170,7 +168,7 @@ class SupervisorConfig:
     def __post_init__(self):
         check_range("d_sigma", self.d_sigma, 0.0)
         check_positive("sigma_scale", self.sigma_scale)
-        check_choice("pf_fusion", self.pf_fusion, PF_FUSION)
+        check_choice("pf_fusion", self.pf_fusion, ("phase1", "mle_valid"))
         check_range("kappa_kl", self.kappa_kl, 0.0)
         check_range("b_kl", self.b_kl, 0.0)
         check_range("d_0", self.d_0, 0.0)
