@@ -20,7 +20,7 @@ from gsl_mujoco.config import ConfigError
 from gsl_mujoco.config._validate import check_int
 from gsl_mujoco.mission import Mission
 
-from .policies import ONBOARD_METHOD, make_policy, policy_path
+from .policies import ONBOARD_METHOD, make_policy, policy_constants, policy_path
 
 
 def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: int = 0,
@@ -37,7 +37,9 @@ def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: i
     worker processes (the records do not depend on it). `episode_ids` (one drone per plume world
     only) flies just those episodes of the evaluation with these episodes, seed and batch: the same
     scenes, spawns and noise streams, so a baseline replays its records; a SAC policy acting by
-    sampling draws one stream per batch, so its replayed episodes are fresh samples."""
+    sampling draws one stream per batch, so its replayed episodes are fresh samples. A SAC method's
+    policy file flies with the onboard constants it was trained with (flight_overrides), under
+    mission_kwargs' ``autonomy_overrides``, which win."""
     from tqdm import tqdm
 
     check_int("drones_per_plume", drones_per_plume, 1)
@@ -47,11 +49,14 @@ def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: i
             raise ConfigError(f"{name} = {value!r} must be a multiple of drones_per_plume = {drones_per_plume}")
     if policy is not None and workers > 1:
         raise ConfigError(f"workers = {workers}: a policy function cannot be sent to worker processes; use 1")
+    mission_kwargs = dict(mission_kwargs or {})
     if policy is None:
         make_policy(method, stage, policy_file, seed=seed, action=action)      # fail early on bad input
+        mission_kwargs["autonomy_overrides"] = flight_overrides(method, stage, policy_file,
+                                                                mission_kwargs.get("autonomy_overrides"))
     specs = [dict(method=method, stage=stage, first=first, n=min(batch, episodes - first),
                   seed=seed * 100_003 + first, dpp=drones_per_plume, vehicle=vehicle, device=device,
-                  mission_kwargs=mission_kwargs or {}, policy_file=policy_file, action=action)
+                  mission_kwargs=mission_kwargs, policy_file=policy_file, action=action)
              for first in range(0, episodes, batch)]
     if episode_ids is not None:
         specs = [_replay_spec(specs, list(episode_ids), episodes, batch, drones_per_plume)]
@@ -73,20 +78,30 @@ def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: i
     return records
 
 
+def flight_overrides(method: str, stage: str, policy_file=None, overrides: dict | None = None) -> dict:
+    """The onboard constants a method flies with: for a SAC policy those it was trained with
+    (policies.policy_constants), then the `overrides` of ``--set`` on top; for the others `overrides`."""
+    carried = policy_constants(policy_path(stage, policy_file)) if method == "sac" else {}
+    return {**carried, **(overrides or {})}
+
+
 def provenance(method: str, stage: str, policy_file=None, overrides: dict | None = None) -> dict:
     """What an evaluation ran with, for its JSON: every onboard constant (the default AutonomyConfig
-    with the `overrides` of ``--set``; the mission sets only the flight band and v_max from the stage),
-    the overrides themselves and, for a SAC policy, the file and the SHA-256 of its bytes."""
+    with the policy's own constants and the `overrides` of ``--set``, see flight_overrides; the mission
+    sets only the flight band and v_max from the stage), the overrides themselves and, for a SAC
+    policy, the constants it carries, the file and the SHA-256 of its bytes."""
     import dataclasses
     import hashlib
 
     from gsl_mujoco.autonomy import AutonomyConfig
     from gsl_mujoco.config.overrides import apply_overrides
 
-    out = {"autonomy_config": dataclasses.asdict(apply_overrides(AutonomyConfig(), overrides)),
+    flown = flight_overrides(method, stage, policy_file, overrides)
+    out = {"autonomy_config": dataclasses.asdict(apply_overrides(AutonomyConfig(), flown)),
            "overrides": dict(overrides or {})}
     if method == "sac":
         path = policy_path(stage, policy_file)
+        out["policy_constants"] = policy_constants(path)
         out["policy_file"] = str(path)
         out["policy_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
     return out

@@ -43,17 +43,28 @@ def policy_path(stage: str, policy_file=None) -> Path:
     return Path(policy_file) if policy_file else shipped_policy_path(stage)
 
 
-def load_actor(path, device: str = "cpu"):
-    """The actor of a policy file written by Trainer.export_policy."""
+def _read_policy_file(path, device: str = "cpu") -> dict:
     import torch
-
-    from .sac import Actor
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"policy file {path} does not exist (train one with `gsl train`, or pass "
                                 f"--policy-file); shipped policies: {sorted(p.name for p in CHECKPOINT_DIR.glob('*.pt'))}")
-    blob = torch.load(path, map_location=device, weights_only=True)
+    return torch.load(path, map_location=device, weights_only=True)
+
+
+def policy_constants(path) -> dict:
+    """The onboard constants a policy file was trained with: the `--set` overrides of its training run
+    (AutonomyConfig fields, e.g. {"supervisor.d_sigma": 30.0}); {} for the defaults and for files
+    written before policies carried them. A SAC policy flies with them unless ``--set`` says otherwise."""
+    return dict(_read_policy_file(path).get("autonomy_overrides", {}))
+
+
+def load_actor(path, device: str = "cpu"):
+    """The actor of a policy file written by Trainer.export_policy."""
+    from .sac import Actor
+
+    blob = _read_policy_file(path, device)
     cfg = SACConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in blob["sac"].items()})
     actor = Actor(blob["obs_dim"], blob["act_dim"], cfg).to(device)
     actor.load_state_dict(blob["actor"])

@@ -189,12 +189,14 @@ class Trainer:
         atomic_write_json(self.progress_path, self.progress)
 
     def export_policy(self, path: Path) -> None:
-        """A small file holding only the actor (what `gsl eval --method sac` loads)."""
+        """A small file holding only the actor (what `gsl eval --method sac` loads) and the onboard
+        constants it was trained with (policies.policy_constants), which it then flies with."""
         from .sac import atomic_torch_save
 
         atomic_torch_save({"actor": self.agent.actor.state_dict(), "obs_dim": self.agent.obs_dim,
                            "act_dim": self.agent.act_dim, "sac": asdict(self.cfg),
-                           "label": self.settings.label, "steps": self.progress["steps"]}, path)
+                           "label": self.settings.label, "steps": self.progress["steps"],
+                           "autonomy_overrides": dict(self.settings.autonomy_overrides)}, path)
 
     # --- the loop ---
     def run(self, progress_bar: bool = True) -> dict:

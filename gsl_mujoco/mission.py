@@ -29,6 +29,7 @@ from .scene import build_model, sample_episode, sample_spawn
 from .sensing import Sensor
 from .timing import BlockTimer
 from .vehicle import make_vehicle
+from .warp_util import device_sync
 
 OUTCOMES = ("success", "collision", "timeout", "resampled")
 
@@ -65,7 +66,8 @@ class Mission:
         if model is None and task.vehicle == "quadrotor":     # the quadrotor flies in the MJCF scene
             model = build_model(self.plume_cfg)
         self.vehicle = make_vehicle(task.vehicle_config(self.plume_cfg), W, model)
-        self.timer = BlockTimer(profile)     # per-block seconds, for the benchmarks
+        # per-block seconds, for the benchmarks; on a GPU each block waits for its kernels
+        self.timer = BlockTimer(profile, sync=device_sync(device))
         self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg, timer=self.timer)
         self.reseed(seed, seeds)
         self.obstacles = np.zeros((self.nplume, self.plume_cfg.max_obstacles, 4))

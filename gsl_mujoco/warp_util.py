@@ -28,3 +28,12 @@ def resolve_device(device: str) -> str:
             raise ConfigError(f"device = {device!r} but no CUDA device is available; use 'cpu'")
         return "cuda:0" if device == "cuda" else device
     raise ConfigError(f"device = {device!r} is not one of ['cpu', 'cuda', 'cuda:N']")
+
+
+def device_sync(device: str):
+    """A function that waits for `device`'s queued kernels (for timing), or None on the CPU, whose
+    Warp kernels finish before their launch returns."""
+    name = resolve_device(device)
+    if name == "cpu":
+        return None
+    return lambda: wp.synchronize_device(name)

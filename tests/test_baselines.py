@@ -123,6 +123,42 @@ def test_provenance_names_the_constants_and_the_policy_bytes():
     assert tuned["overrides"] == {"supervisor.d_sigma": "30"} and base["overrides"] == {}
 
 
+def test_a_policy_flies_with_its_own_constants_unless_set_says_otherwise(tmp_path, monkeypatch):
+    import torch
+
+    import gsl_mujoco.agents.evaluate as evaluate
+    from gsl_mujoco.agents.policies import policy_constants, shipped_policy_path
+
+    blob = torch.load(shipped_policy_path("stage1"), weights_only=True)
+    assert policy_constants(shipped_policy_path("stage1")) == {}          # the shipped files: the defaults
+    carried = {"supervisor.pf_fusion": "mle_valid", "supervisor.d_sigma": 30.0}
+    torch.save({**blob, "autonomy_overrides": carried}, tmp_path / "gated.pt")
+    gated = tmp_path / "gated.pt"
+
+    flown = []
+
+    class Stop(Exception):
+        pass
+
+    def mission(*args, **kwargs):          # records what the evaluation would fly, then stops it
+        flown.append(kwargs["autonomy_overrides"])
+        raise Stop
+
+    monkeypatch.setattr(evaluate, "Mission", mission)
+    for overrides, expected in ((None, carried), ({"supervisor.d_sigma": "5"}, {**carried, "supervisor.d_sigma": "5"})):
+        with pytest.raises(Stop):
+            evaluate.run_episodes("sac", "stage1", 1, batch=1, policy_file=gated, progress=False,
+                                  mission_kwargs={"autonomy_overrides": overrides})
+        assert flown[-1] == expected
+    with pytest.raises(Stop):                 # the baselines ignore policy files
+        evaluate.run_episodes("emgr", "stage1", 1, batch=1, policy_file=gated, progress=False)
+    assert flown[-1] == {}
+    record = evaluate.provenance("sac", "stage1", gated, {"supervisor.d_sigma": "5"})
+    assert record["policy_constants"] == carried
+    assert record["autonomy_config"]["supervisor"]["pf_fusion"] == "mle_valid"
+    assert record["autonomy_config"]["supervisor"]["d_sigma"] == 5.0
+
+
 def test_overrides_reach_the_flying_stack_on_top_of_the_stage():
     from gsl_mujoco.mission import Mission
 

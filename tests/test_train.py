@@ -61,6 +61,17 @@ def test_resume_with_other_onboard_constants_is_a_clear_error(tmp_path):
     assert Trainer(settings(tmp_path, 200, autonomy_overrides=gate), pendulum_vec, resume=True).progress["steps"] == 100
 
 
+def test_exported_policy_carries_the_onboard_constants_it_was_trained_with(tmp_path):
+    from gsl_mujoco.agents.policies import policy_constants
+
+    gate = {"supervisor.pf_fusion": "mle_valid", "supervisor.d_sigma": 30.0}
+    Trainer(settings(tmp_path, 100, autonomy_overrides=gate), pendulum_vec).run(progress_bar=False)
+    assert policy_constants(tmp_path / "run" / "policy.pt") == gate
+    plain = tmp_path / "plain"
+    Trainer(settings(plain, 100), pendulum_vec).run(progress_bar=False)
+    assert policy_constants(plain / "run" / "policy.pt") == {}
+
+
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         Trainer(settings(tmp_path, 10), pendulum_vec, resume=True)

@@ -43,8 +43,15 @@ def run(args) -> int:
     if args.episodes < 1:
         print(f"--episodes = {args.episodes} must be >= 1", file=sys.stderr)
         return 2
+    from gsl_mujoco.agents.policies import policy_constants, policy_path
+
     stage = f"stage{args.stage}"
     overrides = autonomy_overrides(args)
+    if args.method == "sac":
+        carried = policy_constants(policy_path(stage, args.policy_file))
+        if carried:
+            print(f"the policy flies with the onboard constants it was trained with: {carried}"
+                  + (f", and --set {overrides}" if overrides else ""), file=sys.stderr)
     records = run_episodes(args.method, stage, args.episodes, args.seed, args.vehicle, args.batch,
                            args.policy_file, args.device, progress=not args.no_progress,
                            drones_per_plume=args.drones_per_plume, action=args.action,
