@@ -15,7 +15,7 @@ import numpy as np
 
 from .config import RewardConfig
 
-__all__ = ["wasserstein1_weighted", "posterior_shift", "r_emd", "r_prog", "r_safe", "r_step",
+__all__ = ["wasserstein1_weighted", "wasserstein1_same_support", "posterior_shift", "r_emd", "r_prog", "r_safe", "r_step",
            "terminal_reward", "step_reward"]
 
 
@@ -49,15 +49,39 @@ def wasserstein1_weighted(x_a, w_a, x_b, w_b) -> np.ndarray:
     return np.sum(np.abs(cdf_diff[:, :-1]) * np.diff(z, axis=1), axis=1)
 
 
+def wasserstein1_same_support(x, w_a, w_b) -> np.ndarray:
+    """wasserstein1_weighted(x, w_a, x, w_b) for two weightings of the same points x (W, N): one sort
+    of N points instead of 2N (the PF between resamplings moves only its weights)."""
+    x = np.asarray(x, dtype=np.float64)
+    w_a, w_b = (np.asarray(w, dtype=np.float64) for w in (w_a, w_b))
+    if x.ndim != 2 or w_a.shape != x.shape or w_b.shape != x.shape:
+        raise ValueError(f"x {x.shape}, w_a {w_a.shape} and w_b {w_b.shape} must have the same shape (W, N)")
+    order = np.argsort(x, axis=1, kind="stable")
+    z = np.take_along_axis(x, order, axis=1)
+    signed = _normalised(w_a, "w_a") - _normalised(w_b, "w_b")
+    cdf_diff = np.cumsum(np.take_along_axis(signed, order, axis=1), axis=1)
+    return np.sum(np.abs(cdf_diff[:, :-1]) * np.diff(z, axis=1), axis=1)
+
+
 def posterior_shift(particles_prev, weights_prev, particles, weights) -> np.ndarray:
     """Delta W1 of Eq. (r_emd): the sum over the 3 coordinates of the marginal W1 shift [m] -> (W,).
 
-    particles_prev (W, N, 3), weights_prev (W, N); particles (W, M, 3), weights (W, M).
+    particles_prev (W, N, 3), weights_prev (W, N); particles (W, M, 3), weights (W, M). Worlds whose
+    particles did not move (no resampling this step) take the same-support form.
     """
     p0, p1 = np.asarray(particles_prev, dtype=np.float64), np.asarray(particles, dtype=np.float64)
     if p0.ndim != 3 or p1.ndim != 3 or p0.shape[2] != 3 or p1.shape[2] != 3:
         raise ValueError(f"particles must be (W, N, 3); got {p0.shape} and {p1.shape}")
-    return sum(wasserstein1_weighted(p1[:, :, d], weights, p0[:, :, d], weights_prev) for d in range(3))
+    w0, w1 = np.asarray(weights_prev, dtype=np.float64), np.asarray(weights, dtype=np.float64)
+    out = np.zeros(p1.shape[0])
+    same = np.all(p0 == p1, axis=(1, 2)) if p0.shape == p1.shape else np.zeros(p1.shape[0], bool)
+    moved = ~same
+    for d in range(3):
+        if same.any():
+            out[same] += wasserstein1_same_support(p1[same, :, d], w1[same], w0[same])
+        if moved.any():
+            out[moved] += wasserstein1_weighted(p1[moved, :, d], w1[moved], p0[moved, :, d], w0[moved])
+    return out
 
 
 def r_emd(delta_w1, cfg: RewardConfig) -> np.ndarray:

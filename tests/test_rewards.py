@@ -4,7 +4,7 @@ import pytest
 
 from gsl_mujoco.config import ConfigError, RewardConfig
 from gsl_mujoco.rewards import (posterior_shift, r_emd, r_prog, r_step, step_reward, terminal_reward,
-                                wasserstein1_weighted)
+                                wasserstein1_same_support, wasserstein1_weighted)
 
 CFG = RewardConfig()
 
@@ -50,6 +50,25 @@ def test_posterior_shift_sums_coordinates():
     w = rng.random((2, 30))
     move = np.array([[1.0, -2.0, 0.5], [0.0, 0.0, 3.0]])
     np.testing.assert_allclose(posterior_shift(p, w, p + move[:, None, :], w), [3.5, 3.0], atol=1e-12)
+
+
+def test_same_support_w1_equals_the_merged_form():
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(4, 300))
+    x[:, :20] = x[:, 20:40]                          # ties
+    wa, wb = rng.random((2, 4, 300))
+    np.testing.assert_allclose(wasserstein1_same_support(x, wa, wb), wasserstein1_weighted(x, wa, x, wb),
+                               rtol=1e-10, atol=1e-14)
+
+
+def test_posterior_shift_mixes_resampled_and_reweighted_worlds():
+    rng = np.random.default_rng(4)
+    prev = rng.normal(size=(3, 200, 3))
+    now = prev.copy()
+    now[1] += rng.normal(scale=0.5, size=(200, 3))    # world 1 resampled, worlds 0 and 2 reweighted
+    w0, w1 = rng.random((2, 3, 200))
+    want = sum(wasserstein1_weighted(now[:, :, d], w1, prev[:, :, d], w0) for d in range(3))
+    np.testing.assert_allclose(posterior_shift(prev, w0, now, w1), want, rtol=1e-10, atol=1e-14)
 
 
 def test_r_emd_deadzone_gain_and_ceiling():
