@@ -90,11 +90,14 @@ def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
         rng = np.random.default_rng(0)
         for _ in range(args.warmup):
             env.step(rng.uniform(-1, 1, (env.num_envs, 3)))
+        tracking = 0
         t0 = time.perf_counter()
         for _ in range(args.steps):
-            env.step(rng.uniform(-1, 1, (env.num_envs, 3)))
+            info = env.step(rng.uniform(-1, 1, (env.num_envs, 3)))[4]
+            tracking += int(np.sum(info["learn_mask"]))
         out.append({"workers": workers, "plume_worlds": plumes, "drones_per_plume": dpp,
-                    "agent_steps_per_s": args.steps * env.num_envs / (time.perf_counter() - t0)})
+                    "agent_steps_per_s": args.steps * env.num_envs / (time.perf_counter() - t0),
+                    "phase1_fraction": tracking / (args.steps * env.num_envs)})
         env.close()
     return out
 
