@@ -15,8 +15,8 @@ import numpy as np
 
 from .config import RewardConfig
 
-__all__ = ["wasserstein1_weighted", "wasserstein1_same_support", "posterior_shift", "r_emd", "r_prog", "r_safe", "r_step",
-           "terminal_reward", "step_reward"]
+__all__ = ["wasserstein1_weighted", "wasserstein1_same_support", "posterior_shift", "r_emd", "r_prog",
+           "r_safe", "r_step", "terminal_reward", "step_reward"]
 
 
 def _normalised(w: np.ndarray, name: str) -> np.ndarray:
