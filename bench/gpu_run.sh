@@ -18,7 +18,9 @@ GSL_VEHICLE_TEST_DEVICE=cuda timeout 150 python3 -m pytest -q -p no:cacheprovide
   tests/test_backend_parity.py -m "slow or not slow" 2>&1 | tail -3 | tee -a "$LOG"
 timeout 120 $G bench plume --device cuda --json "$OUT/plume.json" > /dev/null 2>> "$LOG"
 fi
-# The rollout benchmark first, alone on the machine, so that its timings are not shared.
+# The rollout benchmark first, alone on the machine, so that its timings are not shared. Its short
+# warm-up (40 steps) leaves only 0-15% of the drones tracking: the training state (--warmup 400,
+# ~60% tracking) at 1 024 drones would not fit in one 10-minute call.
 if [ -z "${SKIP_ROLLOUT:-}" ]; then
 timeout 240 $G bench rollout --device cuda --nworld 1,16,128 --drones-per-plume 1,8 --steps 40 --warmup 40 \
   --compare 16 --workers '' --json "$OUT/rollout.json" > /dev/null 2>> "$LOG"

@@ -17,7 +17,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--nworld", default="1,4,16", help="comma list of plume-world counts")
     parser.add_argument("--drones-per-plume", default="1,8", help="comma list of drones per plume world")
     parser.add_argument("--steps", type=int, default=100)
-    parser.add_argument("--warmup", type=int, default=200)
+    parser.add_argument("--warmup", type=int, default=400,
+                        help="untimed steps first; 400 leaves ~60%% of the drones tracking (Phase 1, where the "
+                             "MLE, PF and W1 reward run), the state training runs in; with 40 few are")
     parser.add_argument("--stage", type=int, choices=(1, 2, 3), default=1)
     parser.add_argument("--vehicle", choices=("kinematic", "quadrotor"), default="kinematic")
     parser.add_argument("--compare", type=int, default=16,
