@@ -33,9 +33,9 @@ def main() -> None:
     while not m.all_done:
         live = ~m.done
         obs, _, _, _, info = m.step(policy(obs))
-        signals = sup._signals(m.vehicle.position, info["theta_hat"], onboard.d_kl, onboard.n_void)
-        row = {"w_act": info["w_act"], "n_void": onboard.n_void, "w_prox": signals["w_prox"],
-               "w_kl": signals["w_kl"], "escape": sup.escape_left > 0,
+        row = {"w_act": info["w_act"], "n_void": onboard.n_void,
+               "w_prox": sup.proximity_weight(m.vehicle.position, info["theta_hat"]),
+               "w_kl": sup.kl_weight(onboard.d_kl), "escape": sup.escape_left > 0,
                "error": np.linalg.norm(info["theta_hat"] - m.source, axis=1)}
         for i in np.flatnonzero(live & (info["phase"] == 1)):
             for k in keys:
