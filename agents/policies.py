@@ -104,6 +104,15 @@ def planner_command(states, cfg=None):
     return (states[:, i:i + 3] * gain).clip(-1.0, 1.0)
 
 
+def void_states(states: np.ndarray, n_0: int, n_max: int) -> np.ndarray:
+    """Which states (W,15) lie in a void where the supervisor starts to hand over authority: steps
+    since the last detection n_void >= n_0 (Eq. w_void), read from the state's n_void / n_max (exact
+    up to n_max). -> (W,) bool."""
+    from gsl_mujoco.state import STATE_NAMES
+
+    return np.asarray(states)[:, STATE_NAMES.index("n_void")] * float(n_max) >= float(n_0) - 1e-3
+
+
 def hint_policy(obs: np.ndarray) -> np.ndarray:
     """The `hint` method: act with the planner's command (planner_command)."""
     return planner_command(np.asarray(obs, dtype=np.float32)).astype(np.float32)

@@ -42,6 +42,8 @@ class ReplayBuffer:
     The stored action is the executed one (see the module docstring). `terminated` (a true end:
     success, collision) and `truncated` (a time limit) are kept apart; only `terminated` zeroes the
     bootstrap of Eq. (q_target) (paper IV-F, time-outs are not terminal).
+    Rows added with ``focus`` set can be drawn more often: ``sample(B, focus_fraction=f)`` takes
+    round(f B) of the B rows from them (ours; f = 0, uniform sampling, is the paper's).
     """
 
     FIELDS = ("obs", "act", "rew", "next_obs", "terminated", "truncated")
@@ -56,14 +58,16 @@ class ReplayBuffer:
                   "terminated": None, "truncated": None}
         self.data = {k: np.zeros((capacity,) if w is None else (capacity, w), np.float32)
                      for k, w in widths.items()}
+        self.focus = np.zeros(capacity, dtype=bool)
         self.ptr = 0    # next row to write
         self.size = 0   # rows filled
 
     def __len__(self) -> int:
         return self.size
 
-    def add(self, obs, act, rew, next_obs, terminated, truncated) -> None:
-        """Store B transitions: obs/next_obs (B, obs_dim), act (B, act_dim), the rest (B,)."""
+    def add(self, obs, act, rew, next_obs, terminated, truncated, focus=None) -> None:
+        """Store B transitions: obs/next_obs (B, obs_dim), act (B, act_dim), the rest (B,); focus (B,)
+        bool marks the rows that ``sample`` may draw more often (None: none)."""
         rows = {"obs": obs, "act": act, "rew": rew, "next_obs": next_obs,
                 "terminated": terminated, "truncated": truncated}
         rows = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()}
@@ -73,22 +77,35 @@ class ReplayBuffer:
             if v.shape != want:
                 raise ValueError(f"ReplayBuffer.add: {k} has shape {v.shape}, expected {want} "
                                  f"(B rows, obs_dim = {self.obs_dim}, act_dim = {self.act_dim})")
+        focus = np.zeros(b, bool) if focus is None else np.asarray(focus, dtype=bool)
+        if focus.shape != (b,):
+            raise ValueError(f"ReplayBuffer.add: focus has shape {focus.shape}, expected ({b},)")
         idx = (self.ptr + np.arange(b)) % self.capacity
         for k, v in rows.items():
             self.data[k][idx] = v
+        self.focus[idx] = focus
         self.ptr = int((self.ptr + b) % self.capacity)
         self.size = int(min(self.size + b, self.capacity))
 
-    def sample(self, batch_size: int) -> dict:
-        """A minibatch drawn uniformly with replacement, as float32 tensors on the buffer's device."""
+    def sample(self, batch_size: int, focus_fraction: float = 0.0) -> dict:
+        """A minibatch drawn with replacement, as float32 tensors on the buffer's device: uniformly,
+        except that round(focus_fraction batch_size) rows come from the focus rows (if any)."""
         if self.size == 0:
             raise ValueError("ReplayBuffer.sample: the buffer is empty")
-        idx = self.rng.integers(0, self.size, size=int(batch_size))
+        if not 0.0 <= focus_fraction <= 1.0:
+            raise ValueError(f"focus_fraction = {focus_fraction!r} must lie in [0, 1]")
+        n_focus = int(round(focus_fraction * batch_size))
+        focus = np.flatnonzero(self.focus[:self.size]) if n_focus else np.array([], int)
+        if focus.size:
+            idx = np.concatenate([focus[self.rng.integers(0, focus.size, size=n_focus)],
+                                  self.rng.integers(0, self.size, size=int(batch_size) - n_focus)])
+        else:
+            idx = self.rng.integers(0, self.size, size=int(batch_size))
         return {k: torch.as_tensor(v[idx], device=self.device) for k, v in self.data.items()}
 
     def state_dict(self) -> dict:
         return {"capacity": self.capacity, "ptr": self.ptr, "size": self.size,
-                "rng": self.rng.bit_generator.state,
+                "rng": self.rng.bit_generator.state, "focus": torch.from_numpy(self.focus[:self.size].copy()),
                 "data": {k: torch.from_numpy(v[:self.size].copy()) for k, v in self.data.items()}}
 
     def load_state_dict(self, state: dict) -> None:
@@ -98,6 +115,9 @@ class ReplayBuffer:
         self.rng.bit_generator.state = state["rng"]
         for k, v in state["data"].items():
             self.data[k][:self.size] = v.cpu().numpy()
+        self.focus[:] = False                     # checkpoints written before focus rows existed have none
+        if "focus" in state:
+            self.focus[:self.size] = state["focus"].cpu().numpy()
 
 
 # --------------------------------------------------------------------------------------- networks

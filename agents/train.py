@@ -28,10 +28,13 @@ from typing import Callable
 import numpy as np
 import torch
 
+from gsl_mujoco.autonomy import AutonomyConfig
 from gsl_mujoco.config import ConfigError, SACConfig
 from gsl_mujoco.config._validate import check_int, check_positive
+from gsl_mujoco.config.overrides import apply_overrides
+from gsl_mujoco.state import STATE_DIM
 
-from .policies import planner_command
+from .policies import planner_command, void_states
 from .sac import ReplayBuffer, SACAgent
 
 
@@ -148,6 +151,7 @@ class Trainer:
         obs_dim = int(np.prod(self.env.single_observation_space.shape))
         act_dim = int(np.prod(self.env.single_action_space.shape))
         self.cfg = SACConfig(**settings.sac)
+        self._stack = apply_overrides(AutonomyConfig(), settings.autonomy_overrides)   # the onboard constants
         self.agent = SACAgent(obs_dim, act_dim, self.cfg, device=settings.device, seed=settings.seed)
         self.buffer = ReplayBuffer(obs_dim, act_dim, self.cfg.buffer_size, device=settings.device,
                                    seed=settings.seed)
@@ -162,6 +166,13 @@ class Trainer:
                           {"settings": asdict(settings), "sac": asdict(self.cfg), "hardware": hardware()})
         self.stats = EpisodeStats(self.env.num_envs)
         self.stats.finished = self.progress["episodes"]
+
+    def _in_void(self, states: np.ndarray):
+        """The focus rows of the replay (SACConfig.void_fraction): states in a void, with the onboard
+        constants of this run; None (no focus) for envs whose states are not the GSL state."""
+        if not self.cfg.void_fraction or states.shape[1] != STATE_DIM:
+            return None
+        return void_states(states, self._stack.supervisor.n_0, self._stack.state.n_max)
 
     # --- persistence ---
     def _init_from(self, path: str) -> None:
@@ -236,7 +247,8 @@ class Trainer:
             keep = np.asarray(info.get("learn_mask", np.ones(n, bool)), dtype=bool)
             kept = int(keep.sum())
             if kept:
-                self.buffer.add(obs[keep], executed[keep], rew[keep], stored_next[keep], term[keep], trunc[keep])
+                self.buffer.add(obs[keep], executed[keep], rew[keep], stored_next[keep], term[keep], trunc[keep],
+                                focus=self._in_void(obs[keep]))
             self.stats.add(rew, done, info)
             obs = next_obs
             self.progress["steps"] += kept
@@ -252,7 +264,7 @@ class Trainer:
             if len(self.buffer) >= self.cfg.learning_starts:
                 update_debt += kept * self.cfg.updates_per_step
                 while update_debt >= 1.0:
-                    losses = agent.update(self.buffer.sample(self.cfg.batch_size))
+                    losses = agent.update(self.buffer.sample(self.cfg.batch_size, self.cfg.void_fraction))
                     self.progress["updates"] += 1
                     update_debt -= 1.0
 

@@ -291,3 +291,29 @@ def test_policy_samples_reproducibly_or_takes_the_mean():
     assert np.allclose(mean, agent.act(obs, deterministic=True))
     with pytest.raises(ConfigError, match="action = 'best' is not one of"):
         make_policy("sac", "stage1", action="best")
+
+
+def test_focus_rows_fill_their_share_of_the_minibatch_and_survive_a_checkpoint():
+    buf = sac.ReplayBuffer(1, 1, capacity=100, seed=3)
+    rows = np.arange(100, dtype=float)
+    focus = rows % 10 == 0                              # 10 of 100 rows
+    buf.add(rows[:, None], rows[:, None], rows, rows[:, None], 0 * rows, 0 * rows, focus=focus)
+    drawn = buf.sample(400, focus_fraction=0.5)["rew"].numpy()
+    assert np.all(drawn[:200] % 10 == 0)               # round(0.5 * 400) rows from the focus rows
+    share = np.mean(drawn % 10 == 0)
+    assert 0.5 + 0.5 * 0.1 - 0.06 < share < 0.5 + 0.5 * 0.1 + 0.06   # the rest uniform: 55% in all
+    # focus_fraction 0 is the uniform draw of before, from the same random stream
+    a, b = sac.ReplayBuffer(1, 1, 100, seed=5), sac.ReplayBuffer(1, 1, 100, seed=5)
+    for x in (a, b):
+        x.add(rows[:, None], rows[:, None], rows, rows[:, None], 0 * rows, 0 * rows, focus=focus)
+    expected = np.random.default_rng(5).integers(0, 100, size=64)
+    np.testing.assert_array_equal(a.sample(64, 0.0)["rew"].numpy(), expected)
+    np.testing.assert_array_equal(b.sample(64)["rew"].numpy(), expected)
+    # the focus flags are part of the checkpoint
+    restored = sac.ReplayBuffer(1, 1, capacity=100)
+    restored.load_state_dict(buf.state_dict())
+    np.testing.assert_array_equal(restored.focus, focus)
+    with pytest.raises(ValueError, match="focus_fraction"):
+        buf.sample(8, focus_fraction=1.5)
+    with pytest.raises(ValueError, match="focus has shape"):
+        buf.add(rows[:2, None], rows[:2, None], rows[:2], rows[:2, None], rows[:2], rows[:2], focus=[True])

@@ -156,3 +156,52 @@ def test_planner_command_undoes_the_hint_attenuation():
     got = planner_command(torch.as_tensor(states), cfg).numpy()
     assert np.allclose(got, v_emgr / cfg.v_max, atol=1e-5)
     assert np.allclose(planner_command(states, cfg), got, atol=1e-6)      # numpy in, numpy out
+
+
+def test_void_states_follow_the_void_onset_of_the_supervisor():
+    from gsl_mujoco.agents.policies import void_states
+    from gsl_mujoco.config import StateConfig, SupervisorConfig
+    from gsl_mujoco.state import STATE_DIM, STATE_NAMES
+
+    n_0, n_max = SupervisorConfig().n_0, StateConfig().n_max
+    states = np.zeros((4, STATE_DIM), np.float32)
+    states[:, STATE_NAMES.index("n_void")] = np.array([0, n_0 - 1, n_0, n_max + 50]).clip(max=n_max) / n_max
+    np.testing.assert_array_equal(void_states(states, n_0, n_max), [False, False, True, True])
+
+
+class FifteenDim(gym.Wrapper):
+    """Pendulum with its observation padded to the 15-D GSL state; the n_void entry cycles 0..49/200."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.observation_space = gym.spaces.Box(-10.0, 10.0, (15,), np.float32)
+        self.k = 0
+
+    def _pad(self, obs):
+        self.k += 1
+        out = np.zeros(15, np.float32)
+        out[:3] = obs
+        out[13] = (self.k % 50) / 200.0
+        return out
+
+    def reset(self, **kw):
+        obs, info = self.env.reset(**kw)
+        return self._pad(obs), info
+
+    def step(self, action):
+        obs, *rest = self.env.step(action)
+        return (self._pad(obs), *rest)
+
+
+def test_void_fraction_marks_the_void_transitions_of_the_replay(tmp_path):
+    def padded(seed, n=2):
+        return SyncVectorEnv([lambda: FifteenDim(gym.make("Pendulum-v1", max_episode_steps=50)) for _ in range(n)],
+                             autoreset_mode=AutoresetMode.SAME_STEP)
+
+    s = TrainSettings(out=str(tmp_path / "run"), total_steps=200, checkpoint_every=100, log_every=100,
+                      eval_every=10_000, eval_episodes=0, sac=dict(SMALL_SAC, void_fraction=0.5))
+    tr = Trainer(s, padded)
+    tr.run(progress_bar=False)
+    stored = tr.buffer.data["obs"][: len(tr.buffer), 13] * 200
+    np.testing.assert_array_equal(tr.buffer.focus[: len(tr.buffer)], stored >= 20 - 1e-3)
+    assert 0 < tr.buffer.focus[: len(tr.buffer)].mean() < 1

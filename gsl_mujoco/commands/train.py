@@ -40,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hidden", type=int, default=None, help="override the hidden width of both layers")
     parser.add_argument("--critic-warmup", type=int, default=None,
                         help="override SACConfig.critic_warmup (updates before the actor moves)")
+    parser.add_argument("--void-fraction", type=float, default=None,
+                        help="override SACConfig.void_fraction: share of each minibatch drawn from transitions "
+                             "in a plume void (n_void >= n_0; ours; default 0, uniform replay)")
     parser.add_argument("--bc-steps", type=int, default=2000,
                         help="behaviour-cloning steps on the planner's command before SAC (ours; 0: off; "
                              "not with --init-from)")
@@ -60,7 +63,8 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
     overrides = autonomy_overrides(args)
     sac = {k: v for k, v in (("learning_starts", args.learning_starts), ("updates_per_step", args.updates_per_step),
                              ("hidden", (args.hidden, args.hidden) if args.hidden else None),
-                             ("critic_warmup", args.critic_warmup)) if v is not None}
+                             ("critic_warmup", args.critic_warmup), ("void_fraction", args.void_fraction))
+           if v is not None}
     settings = TrainSettings(out=str(out), total_steps=args.total_steps, seed=args.seed, device=args.device,
                              eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                              checkpoint_every=args.checkpoint_every, label=name, bc_steps=args.bc_steps,

@@ -40,6 +40,10 @@ class SACConfig:
     # Updates that train the critics only, before the actor and temperature start to move (ours: a
     # warm-started actor is kept until the critics have evaluated it; 0 = standard SAC).
     critic_warmup: int = 0
+    # Fraction of each minibatch drawn from void transitions, those whose state has n_void >= n_0 (the
+    # onset of the void authority, Eq. w_void), where the supervisor hands the policy the search for a
+    # lost plume (ours; read by the training loop; 0 = uniform replay, the paper's).
+    void_fraction: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.hidden, (tuple, list)) or len(self.hidden) == 0:
@@ -61,6 +65,7 @@ class SACConfig:
         check_range("target_entropy_scale", self.target_entropy_scale, 0.0)
         check_range("log_std_max", self.log_std_max, -20.0, 5.0)
         check_int("critic_warmup", self.critic_warmup, 0)
+        check_range("void_fraction", self.void_fraction, 0.0, 1.0)
         check_range("log_std_min", self.log_std_min, -20.0, self.log_std_max, hi_open=True)
 
     def target_entropy(self, act_dim: int) -> float:
