@@ -251,7 +251,9 @@ class SACAgent:
                                        self.cfg.gamma, self._eta())
 
     def update(self, batch: dict) -> dict:
-        """One gradient step of critics, actor and temperature, then the Polyak step of the targets."""
+        """One gradient step of critics, actor and temperature, then the Polyak step of the targets.
+        A batch may carry reference actions "ref_act" (B, act_dim) and weights "ref_weight" (B,) for
+        SACConfig.anchor_weight."""
         cfg = self.cfg
         obs, act, rew = batch["obs"], batch["act"], batch["rew"]
         target = self.q_target(rew, batch["next_obs"], batch["terminated"])
@@ -265,13 +267,17 @@ class SACAgent:
         self.critic_opt.step()
 
         # Actor and temperature wait cfg.critic_warmup updates (the critics first evaluate the policy).
-        actor_loss = eta_loss = torch.zeros(())
+        actor_loss = eta_loss = anchor_loss = torch.zeros(())
         logp = torch.zeros(1)
         if self.n_updates >= cfg.critic_warmup:
             # Actor: minimise E[eta log pi(a|s) - min_j Q_j(s, a)], a reparameterised (Eq. sac_objective).
             a_new, logp = self.actor.sample(obs, self.generator)
             q_new = torch.minimum(self.q1(obs, a_new), self.q2(obs, a_new))
             actor_loss = (self._eta() * logp - q_new).mean()
+            if cfg.anchor_weight and "ref_act" in batch:    # SACConfig.anchor_weight (ours)
+                gap = ((self.actor.deterministic(obs) - batch["ref_act"]) ** 2).sum(dim=-1)
+                anchor_loss = (batch["ref_weight"] * gap).mean()
+                actor_loss = actor_loss + cfg.anchor_weight * anchor_loss
             self.actor_opt.zero_grad()
             actor_loss.backward()   # also leaves gradients on the critics; critic_opt.zero_grad clears them
             self.actor_opt.step()
@@ -289,7 +295,7 @@ class SACAgent:
         self.n_updates += 1
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(), "eta": self.eta,
                 "entropy": -logp.detach().mean().item(), "q_mean": (0.5 * (q1 + q2)).detach().mean().item(),
-                "eta_loss": eta_loss.item()}
+                "eta_loss": eta_loss.item(), "anchor_loss": anchor_loss.item()}
 
     # --- checkpoints ---
     def state_dict(self) -> dict:

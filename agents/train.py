@@ -174,6 +174,17 @@ class Trainer:
             return None
         return void_states(states, self._stack.supervisor.n_0, self._stack.state.n_max)
 
+    def _anchored(self, batch: dict) -> dict:
+        """The minibatch with the reference actions of SACConfig.anchor_weight: the planner's command
+        (planner_command), weighted 0 in plume voids and 1 elsewhere (GSL states only)."""
+        obs = batch["obs"]
+        if not self.cfg.anchor_weight or obs.shape[1] != STATE_DIM:
+            return batch
+        void = void_states(obs.cpu().numpy(), self._stack.supervisor.n_0, self._stack.state.n_max)
+        batch["ref_act"] = planner_command(obs).clamp(-0.999, 0.999)
+        batch["ref_weight"] = torch.as_tensor(~void, dtype=torch.float32, device=obs.device)
+        return batch
+
     # --- persistence ---
     def _init_from(self, path: str) -> None:
         """Curriculum: start from the previous stage's networks (pi_i <- pi_{i-1}), fresh buffer."""
@@ -264,7 +275,8 @@ class Trainer:
             if len(self.buffer) >= self.cfg.learning_starts:
                 update_debt += kept * self.cfg.updates_per_step
                 while update_debt >= 1.0:
-                    losses = agent.update(self.buffer.sample(self.cfg.batch_size, self.cfg.void_fraction))
+                    losses = agent.update(self._anchored(self.buffer.sample(self.cfg.batch_size,
+                                                                            self.cfg.void_fraction)))
                     self.progress["updates"] += 1
                     update_debt -= 1.0
 

@@ -317,3 +317,21 @@ def test_focus_rows_fill_their_share_of_the_minibatch_and_survive_a_checkpoint()
         buf.sample(8, focus_fraction=1.5)
     with pytest.raises(ValueError, match="focus has shape"):
         buf.add(rows[:2, None], rows[:2, None], rows[:2], rows[:2, None], rows[:2], rows[:2], focus=[True])
+
+
+def test_anchor_pulls_the_mean_action_to_the_reference_only_where_weighted():
+    cfg = SACConfig(hidden=(16, 16), batch_size=32, buffer_size=64, learning_starts=0, anchor_weight=50.0)
+    batch = filled(sac.SACAgent(3, 2, cfg)).sample(32)
+    ref = torch.full((32, 2), 0.5)
+    gap = lambda agent: float(((agent.actor.deterministic(batch["obs"]) - ref) ** 2).sum(-1).mean())
+    plain, zero_weight, anchored = (sac.SACAgent(3, 2, cfg, seed=4) for _ in range(3))
+    start = gap(anchored)
+    for _ in range(200):
+        plain.update(dict(batch))
+        zero_weight.update(dict(batch, ref_act=ref, ref_weight=torch.zeros(32)))
+        out = anchored.update(dict(batch, ref_act=ref, ref_weight=torch.ones(32)))
+    assert out["anchor_loss"] > 0.0
+    assert gap(anchored) < 0.2 * start and gap(anchored) < 0.2 * gap(plain)   # the term dominates
+    # weight 0 everywhere leaves plain SAC, update for update
+    for a, b in zip(plain.actor.parameters(), zero_weight.actor.parameters()):
+        assert torch.equal(a, b)

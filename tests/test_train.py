@@ -205,3 +205,21 @@ def test_void_fraction_marks_the_void_transitions_of_the_replay(tmp_path):
     stored = tr.buffer.data["obs"][: len(tr.buffer), 13] * 200
     np.testing.assert_array_equal(tr.buffer.focus[: len(tr.buffer)], stored >= 20 - 1e-3)
     assert 0 < tr.buffer.focus[: len(tr.buffer)].mean() < 1
+
+
+def test_anchor_targets_are_the_planner_command_outside_voids(tmp_path):
+    from gsl_mujoco.agents.policies import planner_command
+
+    def padded(seed, n=2):
+        return SyncVectorEnv([lambda: FifteenDim(gym.make("Pendulum-v1", max_episode_steps=50)) for _ in range(n)],
+                             autoreset_mode=AutoresetMode.SAME_STEP)
+
+    s = TrainSettings(out=str(tmp_path / "run"), total_steps=150, checkpoint_every=100, log_every=100,
+                      eval_every=10_000, eval_episodes=0, sac=dict(SMALL_SAC, anchor_weight=1.0))
+    tr = Trainer(s, padded)
+    out = tr.run(progress_bar=False)
+    batch = tr._anchored(tr.buffer.sample(64))
+    void = batch["obs"][:, 13].numpy() * 200 >= 20 - 1e-3
+    np.testing.assert_array_equal(batch["ref_weight"].numpy(), (~void).astype(np.float32))
+    torch.testing.assert_close(batch["ref_act"], planner_command(batch["obs"]).clamp(-0.999, 0.999))
+    assert out["steps"] == 150

@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--void-fraction", type=float, default=None,
                         help="override SACConfig.void_fraction: share of each minibatch drawn from transitions "
                              "in a plume void (n_void >= n_0; ours; default 0, uniform replay)")
+    parser.add_argument("--anchor-weight", type=float, default=None,
+                        help="override SACConfig.anchor_weight: weight of a behaviour-cloning term that keeps the "
+                             "actor's mean on the planner's command outside plume voids (ours; default 0)")
     parser.add_argument("--bc-steps", type=int, default=2000,
                         help="behaviour-cloning steps on the planner's command before SAC (ours; 0: off; "
                              "not with --init-from)")
@@ -63,7 +66,8 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
     overrides = autonomy_overrides(args)
     sac = {k: v for k, v in (("learning_starts", args.learning_starts), ("updates_per_step", args.updates_per_step),
                              ("hidden", (args.hidden, args.hidden) if args.hidden else None),
-                             ("critic_warmup", args.critic_warmup), ("void_fraction", args.void_fraction))
+                             ("critic_warmup", args.critic_warmup), ("void_fraction", args.void_fraction),
+                             ("anchor_weight", args.anchor_weight))
            if v is not None}
     settings = TrainSettings(out=str(out), total_steps=args.total_steps, seed=args.seed, device=args.device,
                              eval_every=args.eval_every, eval_episodes=args.eval_episodes,

@@ -44,6 +44,11 @@ class SACConfig:
     # onset of the void authority, Eq. w_void), where the supervisor hands the policy the search for a
     # lost plume (ours; read by the training loop; 0 = uniform replay, the paper's).
     void_fraction: float = 0.0
+    # lambda of a behaviour-cloning term lambda E[w |tanh(mu(s)) - a_ref(s)|^2] added to the actor loss
+    # when the minibatch carries reference actions a_ref with weights w (ours, in the spirit of TD3+BC;
+    # the training loop gives the planner's command outside plume voids, w = 0 inside, so the policy
+    # keeps the planner where it is right and learns the search for a lost plume; 0 = plain SAC).
+    anchor_weight: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.hidden, (tuple, list)) or len(self.hidden) == 0:
@@ -66,6 +71,7 @@ class SACConfig:
         check_range("log_std_max", self.log_std_max, -20.0, 5.0)
         check_int("critic_warmup", self.critic_warmup, 0)
         check_range("void_fraction", self.void_fraction, 0.0, 1.0)
+        check_range("anchor_weight", self.anchor_weight, 0.0)
         check_range("log_std_min", self.log_std_min, -20.0, self.log_std_max, hi_open=True)
 
     def target_entropy(self, act_dim: int) -> float:
