@@ -68,7 +68,10 @@ def run_episodes(method: str, stage: str = "stage1", episodes: int = 20, seed: i
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        from gsl_mujoco.envs.workers import ONE_THREAD, child_environment
+
+        with child_environment(ONE_THREAD), ProcessPoolExecutor(max_workers=workers,
+                                                                mp_context=mp.get_context("spawn")) as pool:
             futures = [pool.submit(_fly_batch, spec) for spec in specs]
             records = []
             for future in futures:

@@ -170,3 +170,23 @@ def test_the_leak_is_under_way_when_the_drone_starts():
                                               indexing="ij"), -1).reshape(-1, 3)
         conc[warmup] = m.plume.concentration(box[None])[0].max()
     assert conc[0] == 0.0 and conc[300] > 10 * sensor.detection_threshold, conc
+
+
+def _thread_setting(_):
+    import os
+
+    return os.environ.get("OPENBLAS_NUM_THREADS"), os.environ.get("MKL_NUM_THREADS")
+
+
+def test_worker_processes_start_single_threaded_and_the_parent_keeps_its_environment(monkeypatch):
+    import multiprocessing as mp
+    import os
+
+    from gsl_mujoco.envs.workers import ONE_THREAD, child_environment
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")                 # a user's own choice is kept
+    with child_environment(ONE_THREAD), mp.get_context("spawn").Pool(1) as pool:
+        child = pool.map(_thread_setting, [0])[0]
+    assert child == ("1", "3")
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["MKL_NUM_THREADS"] == "3"

@@ -323,7 +323,7 @@ def test_anchor_pulls_the_mean_action_to_the_reference_only_where_weighted():
     cfg = SACConfig(hidden=(16, 16), batch_size=32, buffer_size=64, learning_starts=0, anchor_weight=50.0)
     batch = filled(sac.SACAgent(3, 2, cfg)).sample(32)
     ref = torch.full((32, 2), 0.5)
-    gap = lambda agent: float(((agent.actor.deterministic(batch["obs"]) - ref) ** 2).sum(-1).mean())
+    gap = lambda agent: float(((agent.actor.deterministic(batch["obs"]).detach() - ref) ** 2).sum(-1).mean())
     plain, zero_weight, anchored = (sac.SACAgent(3, 2, cfg, seed=4) for _ in range(3))
     start = gap(anchored)
     for _ in range(200):

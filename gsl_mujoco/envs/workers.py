@@ -7,9 +7,15 @@ per-world seeds it would have in one process, so the results do not depend on th
 """
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
+import os
 
 import numpy as np
+
+# Each worker owns one core: its numpy (OpenBLAS) and OpenMP pools get one thread, so that helper
+# threads of one worker do not compete for (or spin on) the core of another.
+ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
 def _serve(conn, kwargs: dict, seeds) -> None:
@@ -31,6 +37,19 @@ def _serve(conn, kwargs: dict, seeds) -> None:
         elif cmd == "close":
             conn.close()
             return
+
+
+@contextlib.contextmanager
+def child_environment(values: dict):
+    """os.environ with `values` set while processes are started (a spawned child reads its thread
+    counts when it imports numpy), restored afterwards; variables the user set are left as they are."""
+    added = {k: v for k, v in values.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def plume_seeds(seed: int, nplume: int) -> np.ndarray:
@@ -68,7 +87,8 @@ class MissionWorkers:
             parent, child = ctx.Pipe()
             kw = dict(mission_kwargs, nplume=len(block))
             proc = ctx.Process(target=_serve, args=(child, kw, seeds[block]), daemon=True)
-            proc.start()
+            with child_environment(ONE_THREAD):
+                proc.start()
             self.conns.append(parent)
             self.procs.append(proc)
 
