@@ -16,9 +16,9 @@ def pendulum_vec(seed, n=2):
                          autoreset_mode=AutoresetMode.SAME_STEP)
 
 
-def settings(tmp_path, total, **kw):
+def settings(tmp_path, total, sac=None, **kw):
     return TrainSettings(out=str(tmp_path / "run"), total_steps=total, checkpoint_every=100,
-                         log_every=100, eval_every=10_000, eval_episodes=0, sac=SMALL_SAC, **kw)
+                         log_every=100, eval_every=10_000, eval_episodes=0, sac=dict(SMALL_SAC, **(sac or {})), **kw)
 
 
 def test_short_run_moves_learning_signals_and_writes_artifacts(tmp_path):
@@ -193,14 +193,13 @@ class FifteenDim(gym.Wrapper):
         return (self._pad(obs), *rest)
 
 
-def test_void_fraction_marks_the_void_transitions_of_the_replay(tmp_path):
-    def padded(seed, n=2):
-        return SyncVectorEnv([lambda: FifteenDim(gym.make("Pendulum-v1", max_episode_steps=50)) for _ in range(n)],
-                             autoreset_mode=AutoresetMode.SAME_STEP)
+def padded_vec(seed, n=2):
+    return SyncVectorEnv([lambda: FifteenDim(gym.make("Pendulum-v1", max_episode_steps=50)) for _ in range(n)],
+                         autoreset_mode=AutoresetMode.SAME_STEP)
 
-    s = TrainSettings(out=str(tmp_path / "run"), total_steps=200, checkpoint_every=100, log_every=100,
-                      eval_every=10_000, eval_episodes=0, sac=dict(SMALL_SAC, void_fraction=0.5))
-    tr = Trainer(s, padded)
+
+def test_void_fraction_marks_the_void_transitions_of_the_replay(tmp_path):
+    tr = Trainer(settings(tmp_path, 200, sac={"void_fraction": 0.5}), padded_vec)
     tr.run(progress_bar=False)
     stored = tr.buffer.data["obs"][: len(tr.buffer), 13] * 200
     np.testing.assert_array_equal(tr.buffer.focus[: len(tr.buffer)], stored >= 20 - 1e-3)
@@ -210,13 +209,7 @@ def test_void_fraction_marks_the_void_transitions_of_the_replay(tmp_path):
 def test_anchor_targets_are_the_planner_command_outside_voids(tmp_path):
     from gsl_mujoco.agents.policies import planner_command
 
-    def padded(seed, n=2):
-        return SyncVectorEnv([lambda: FifteenDim(gym.make("Pendulum-v1", max_episode_steps=50)) for _ in range(n)],
-                             autoreset_mode=AutoresetMode.SAME_STEP)
-
-    s = TrainSettings(out=str(tmp_path / "run"), total_steps=150, checkpoint_every=100, log_every=100,
-                      eval_every=10_000, eval_episodes=0, sac=dict(SMALL_SAC, anchor_weight=1.0))
-    tr = Trainer(s, padded)
+    tr = Trainer(settings(tmp_path, 150, sac={"anchor_weight": 1.0}), padded_vec)
     out = tr.run(progress_bar=False)
     batch = tr._anchored(tr.buffer.sample(64))
     void = batch["obs"][:, 13].numpy() * 200 >= 20 - 1e-3
