@@ -129,8 +129,10 @@ def test_a_policy_flies_with_its_own_constants_unless_set_says_otherwise(tmp_pat
     import gsl_mujoco.agents.evaluate as evaluate
     from gsl_mujoco.agents.policies import policy_constants, shipped_policy_path
 
-    blob = torch.load(shipped_policy_path("stage1"), weights_only=True)
-    assert policy_constants(shipped_policy_path("stage1")) == {}          # the shipped files: the defaults
+    blob = torch.load(shipped_policy_path("stage2"), weights_only=True)
+    assert policy_constants(shipped_policy_path("stage2")) == {}          # shipped Stage 2: the defaults
+    gate = {"supervisor.pf_fusion": "mle_valid", "supervisor.d_sigma": "30"}
+    assert policy_constants(shipped_policy_path("stage1")) == gate        # shipped Stage 1: the fusion gate
     carried = {"supervisor.pf_fusion": "mle_valid", "supervisor.d_sigma": 30.0}
     torch.save({**blob, "autonomy_overrides": carried}, tmp_path / "gated.pt")
     gated = tmp_path / "gated.pt"
