@@ -59,6 +59,7 @@ class ReplayBuffer:
         self.data = {k: np.zeros((capacity,) if w is None else (capacity, w), np.float32)
                      for k, w in widths.items()}
         self.focus = np.zeros(capacity, dtype=bool)
+        self._focus_rows = None   # np.flatnonzero(focus[:size]), computed when first sampled after a change
         self.ptr = 0    # next row to write
         self.size = 0   # rows filled
 
@@ -84,6 +85,7 @@ class ReplayBuffer:
         for k, v in rows.items():
             self.data[k][idx] = v
         self.focus[idx] = focus
+        self._focus_rows = None
         self.ptr = int((self.ptr + b) % self.capacity)
         self.size = int(min(self.size + b, self.capacity))
 
@@ -95,7 +97,9 @@ class ReplayBuffer:
         if not 0.0 <= focus_fraction <= 1.0:
             raise ValueError(f"focus_fraction = {focus_fraction!r} must lie in [0, 1]")
         n_focus = int(round(focus_fraction * batch_size))
-        focus = np.flatnonzero(self.focus[:self.size]) if n_focus else np.array([], int)
+        if n_focus and self._focus_rows is None:
+            self._focus_rows = np.flatnonzero(self.focus[:self.size])
+        focus = self._focus_rows if n_focus else np.array([], int)
         if focus.size:
             idx = np.concatenate([focus[self.rng.integers(0, focus.size, size=n_focus)],
                                   self.rng.integers(0, self.size, size=int(batch_size) - n_focus)])
@@ -115,6 +119,7 @@ class ReplayBuffer:
         self.rng.bit_generator.state = state["rng"]
         for k, v in state["data"].items():
             self.data[k][:self.size] = v.cpu().numpy()
+        self._focus_rows = None
         self.focus[:] = False                     # checkpoints written before focus rows existed have none
         if "focus" in state:
             self.focus[:self.size] = state["focus"].cpu().numpy()

@@ -167,12 +167,16 @@ class Trainer:
         self.stats = EpisodeStats(self.env.num_envs)
         self.stats.finished = self.progress["episodes"]
 
+    def _void(self, states: np.ndarray) -> np.ndarray:
+        """Which GSL states (B,15) lie in a void, with the onboard constants of this run (void_states)."""
+        return void_states(states, self._stack.supervisor.n_0, self._stack.state.n_max)
+
     def _in_void(self, states: np.ndarray):
-        """The focus rows of the replay (SACConfig.void_fraction): states in a void, with the onboard
-        constants of this run; None (no focus) for envs whose states are not the GSL state."""
+        """The focus rows of the replay (SACConfig.void_fraction): states in a void; None (no focus)
+        without void replay and for envs whose states are not the GSL state."""
         if not self.cfg.void_fraction or states.shape[1] != STATE_DIM:
             return None
-        return void_states(states, self._stack.supervisor.n_0, self._stack.state.n_max)
+        return self._void(states)
 
     def _anchored(self, batch: dict) -> dict:
         """The minibatch with the reference actions of SACConfig.anchor_weight: the planner's command
@@ -180,7 +184,7 @@ class Trainer:
         obs = batch["obs"]
         if not self.cfg.anchor_weight or obs.shape[1] != STATE_DIM:
             return batch
-        void = void_states(obs.cpu().numpy(), self._stack.supervisor.n_0, self._stack.state.n_max)
+        void = self._void(obs.cpu().numpy())
         batch["ref_act"] = planner_command(obs).clamp(-0.999, 0.999)
         batch["ref_weight"] = torch.as_tensor(~void, dtype=torch.float32, device=obs.device)
         return batch

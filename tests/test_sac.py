@@ -313,6 +313,13 @@ def test_focus_rows_fill_their_share_of_the_minibatch_and_survive_a_checkpoint()
     restored = sac.ReplayBuffer(1, 1, capacity=100)
     restored.load_state_dict(buf.state_dict())
     np.testing.assert_array_equal(restored.focus, focus)
+    # rows added after a draw are drawn too (the focus rows are looked up again after each change)
+    grow = sac.ReplayBuffer(1, 1, capacity=10, seed=1)
+    one = np.ones(1)
+    grow.add(one[:, None], one[:, None], one, one[:, None], 0 * one, 0 * one, focus=[True])
+    assert set(grow.sample(50, 1.0)["rew"].numpy()) == {1.0}
+    grow.add(2 * one[:, None], one[:, None], 2 * one, one[:, None], 0 * one, 0 * one, focus=[True])
+    assert set(grow.sample(50, 1.0)["rew"].numpy()) == {1.0, 2.0}
     with pytest.raises(ValueError, match="focus_fraction"):
         buf.sample(8, focus_fraction=1.5)
     with pytest.raises(ValueError, match="focus has shape"):
