@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import (ConfigError, EMGRConfig, KLConfig, MLEConfig, ParticleFilterConfig, PlumeConfig,
-                     RCBFConfig, SearchConfig, SensorConfig, StateConfig, SupervisorConfig)
+from .config import (ConfigError, EMGRConfig, ForwardConfig, KLConfig, MLEConfig, ParticleFilterConfig,
+                     PlumeConfig, RCBFConfig, SearchConfig, SensorConfig, StateConfig, SupervisorConfig)
 from .estimation.kl import window_mismatch
 from .estimation.mle import MLE
 from .estimation.particle_filter import ParticleFilter
@@ -45,6 +45,7 @@ class AutonomyConfig:
     """The blocks' configurations, gathered (defaults: each block's own)."""
 
     sensor: SensorConfig = field(default_factory=SensorConfig)
+    forward: ForwardConfig = field(default_factory=ForwardConfig)
     mle: MLEConfig = field(default_factory=MLEConfig)
     pf: ParticleFilterConfig = field(default_factory=ParticleFilterConfig)
     kl: KLConfig = field(default_factory=KLConfig)
@@ -61,7 +62,8 @@ class Onboard:
     """The autonomy stack of `nworld` drones (one per world)."""
 
     def __init__(self, plume_cfg: PlumeConfig, nworld: int = 1, method: str = "sac",
-                 cfg: AutonomyConfig | None = None, seeds=None, timer: BlockTimer | None = None):
+                 cfg: AutonomyConfig | None = None, seeds=None, timer: BlockTimer | None = None,
+                 device: str = "cpu"):
         if method not in METHODS:
             raise ConfigError(f"method = {method!r} is not one of {list(METHODS)}")
         self.cfg = cfg = cfg or AutonomyConfig()
@@ -71,8 +73,10 @@ class Onboard:
         self.timer = timer or BlockTimer()
         W = self.nworld
         seeds = np.arange(W) if seeds is None else np.asarray(seeds, dtype=np.int64).reshape(W)
-        self.mle = MLE(cfg.mle, plume_cfg, W, sensor_cfg=cfg.sensor)
-        self.pf = ParticleFilter(cfg.pf, plume_cfg, W, seed=seeds, sensor_cfg=cfg.sensor)
+        # with forward.backend "warp" the forward model runs on `device` (the plume's); the rest in numpy
+        self.mle = MLE(cfg.mle, plume_cfg, W, sensor_cfg=cfg.sensor, forward_cfg=cfg.forward, device=device)
+        self.pf = ParticleFilter(cfg.pf, plume_cfg, W, seed=seeds, sensor_cfg=cfg.sensor, forward_cfg=cfg.forward,
+                                 device=device)
         self.forward = self.mle.forward
         self.gramian = ObservabilityGramian(cfg.emgr, W)
         self.planner = EMGRPlanner(cfg.emgr, plume_cfg.domain, cfg.flight_band)

@@ -68,7 +68,8 @@ class Mission:
         self.vehicle = make_vehicle(task.vehicle_config(self.plume_cfg), W, model)
         # per-block seconds, for the benchmarks; on a GPU each block waits for its kernels
         self.timer = BlockTimer(profile, sync=device_sync(device))
-        self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg, timer=self.timer)
+        self.onboard = Onboard(self.plume_cfg, W, method, self.autonomy_cfg, timer=self.timer,
+                               device=self.plume.device)
         self.reseed(seed, seeds)
         self.obstacles = np.zeros((self.nplume, self.plume_cfg.max_obstacles, 4))
         self.counts = np.zeros(self.nplume, dtype=np.int64)
@@ -219,7 +220,7 @@ class Mission:
         with t("reward_w1"):
             if moved.size:
                 delta_w1[moved] = posterior_shift(particles_prev[moved], weights_prev[moved],
-                                                  pf.particles[moved], pf.weights[moved])
+                                                  pf.particles[moved], pf.weights[moved], pf.axis_order[moved])
         u_s = u_safe - safety["u_blend"]
         reward, terms = step_reward(cfg, delta_w1, r_prev, r, theta, u_s, success, timeout, collision)
         reward = np.where(live, reward, 0.0)

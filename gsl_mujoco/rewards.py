@@ -49,25 +49,30 @@ def wasserstein1_weighted(x_a, w_a, x_b, w_b) -> np.ndarray:
     return np.sum(np.abs(cdf_diff[:, :-1]) * np.diff(z, axis=1), axis=1)
 
 
-def wasserstein1_same_support(x, w_a, w_b) -> np.ndarray:
+def wasserstein1_same_support(x, w_a, w_b, order=None) -> np.ndarray:
     """wasserstein1_weighted(x, w_a, x, w_b) for two weightings of the same points x (W, N): one sort
-    of N points instead of 2N (the PF between resamplings moves only its weights)."""
+    of N points instead of 2N (the PF between resamplings moves only its weights), none if the caller
+    holds the sort: order (W, N) = np.argsort(x, axis=1, kind="stable")."""
     x = np.asarray(x, dtype=np.float64)
     w_a, w_b = (np.asarray(w, dtype=np.float64) for w in (w_a, w_b))
     if x.ndim != 2 or w_a.shape != x.shape or w_b.shape != x.shape:
         raise ValueError(f"x {x.shape}, w_a {w_a.shape} and w_b {w_b.shape} must have the same shape (W, N)")
-    order = np.argsort(x, axis=1, kind="stable")
+    if order is None:
+        order = np.argsort(x, axis=1, kind="stable")
+    elif np.shape(order) != x.shape:
+        raise ValueError(f"order {np.shape(order)} must have the shape of x {x.shape}")
     z = np.take_along_axis(x, order, axis=1)
     signed = _normalised(w_a, "w_a") - _normalised(w_b, "w_b")
     cdf_diff = np.cumsum(np.take_along_axis(signed, order, axis=1), axis=1)
     return np.sum(np.abs(cdf_diff[:, :-1]) * np.diff(z, axis=1), axis=1)
 
 
-def posterior_shift(particles_prev, weights_prev, particles, weights) -> np.ndarray:
+def posterior_shift(particles_prev, weights_prev, particles, weights, order=None) -> np.ndarray:
     """Delta W1 of Eq. (r_emd): the sum over the 3 coordinates of the marginal W1 shift [m] -> (W,).
 
     particles_prev (W, N, 3), weights_prev (W, N); particles (W, M, 3), weights (W, M). Worlds whose
-    particles did not move (no resampling this step) take the same-support form.
+    particles did not move (no resampling this step) take the same-support form; order (W, M, 3),
+    optional, is the stable argsort of `particles` per coordinate (ParticleFilter.axis_order).
     """
     p0, p1 = np.asarray(particles_prev, dtype=np.float64), np.asarray(particles, dtype=np.float64)
     if p0.ndim != 3 or p1.ndim != 3 or p0.shape[2] != 3 or p1.shape[2] != 3:
@@ -78,7 +83,8 @@ def posterior_shift(particles_prev, weights_prev, particles, weights) -> np.ndar
     moved = ~same
     for d in range(3):
         if same.any():
-            out[same] += wasserstein1_same_support(p1[same, :, d], w1[same], w0[same])
+            out[same] += wasserstein1_same_support(p1[same, :, d], w1[same], w0[same],
+                                                   None if order is None else np.asarray(order)[same, :, d])
         if moved.any():
             out[moved] += wasserstein1_weighted(p1[moved, :, d], w1[moved], p0[moved, :, d], w0[moved])
     return out

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from gsl_mujoco.config import ConfigError, ForwardConfig, PlumeConfig
+import warp as wp
+
+from gsl_mujoco.estimation import forward_kernels
 from gsl_mujoco.estimation.forward import ForwardModel, erf, source_bounds
+
+BACKENDS = ("numpy", "warp")
 
 
 def reflected_plume(s, c, z, h, q, speed, var_c, var_z):
@@ -31,11 +36,26 @@ def test_erf_matches_math_erf():
     assert np.max(np.abs(erf(x) - np.vectorize(math.erf)(x))) < 2e-7
 
 
+@wp.kernel
+def _erf_kernel(x: wp.array(dtype=float), out: wp.array(dtype=float)):
+    i = wp.tid()
+    out[i] = forward_kernels.erf_as(x[i])
+
+
+def test_kernel_erf_matches_math_erf():
+    x = np.linspace(-5, 5, 1001).astype(np.float32)
+    out = wp.empty(x.size, dtype=float, device="cpu")
+    wp.launch(_erf_kernel, dim=x.size, inputs=[wp.array(x, dtype=float, device="cpu")], outputs=[out],
+              device="cpu")
+    assert np.max(np.abs(out.numpy() - np.vectorize(math.erf)(x.astype(float)))) < 4e-7   # A&S in float32
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("langevin", [True, False])
 @pytest.mark.parametrize("direction", ["+x", "-y"])
-def test_matches_analytic_plume_downwind(langevin, direction):
+def test_matches_analytic_plume_downwind(langevin, direction, backend):
     cfg = PlumeConfig(buoyancy=0.0, langevin=langevin)
-    model = ForwardModel(cfg)
+    model = ForwardModel(cfg, ForwardConfig(backend=backend))
     speed, theta = 2.0, np.array([60.0, 70.0, 4.0])
     along, cross, k_c = (np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), 3.8) if direction == "+x" else \
         (np.array([0, -1.0, 0]), np.array([1.0, 0, 0]), 1.5)
@@ -53,9 +73,10 @@ def test_matches_analytic_plume_downwind(langevin, direction):
     np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-12)
 
 
-def test_close_to_puff_sum_downwind_with_buoyancy():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_close_to_puff_sum_downwind_with_buoyancy(backend):
     """The closed form vs a dense sum of puffs (buoyant rise on): within 3% from 50 m downwind."""
-    model = ForwardModel(PlumeConfig())
+    model = ForwardModel(PlumeConfig(), ForwardConfig(backend=backend))
     theta, u = np.array([50.0, 60.0, 3.0]), np.array([1.5, 0.3, 0.0])
     pts = np.array([[100, 70, 20], [150, 70, 25], [200, 80, 20], [120, 75, 30], [110, 60, 15]], float)
     got = model.at(pts[None], u[None], theta[None])[0]
@@ -63,10 +84,11 @@ def test_close_to_puff_sum_downwind_with_buoyancy():
     np.testing.assert_allclose(got, want, rtol=0.03)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("wind", [(1.5, 0.0, 0.0), (0.0, 3.0, 0.0)])
-def test_mass_flux_through_crosswind_plane_is_q(wind):
+def test_mass_flux_through_crosswind_plane_is_q(wind, backend):
     cfg = PlumeConfig()                                     # buoyancy and Langevin spread on
-    model = ForwardModel(cfg)
+    model = ForwardModel(cfg, ForwardConfig(backend=backend))
     u = np.array(wind)
     speed = np.linalg.norm(u)
     along = u / speed
@@ -81,8 +103,9 @@ def test_mass_flux_through_crosswind_plane_is_q(wind):
     assert flux == pytest.approx(cfg.emission_rate, rel=0.01)
 
 
-def test_smooth_nonnegative_and_finite_everywhere():
-    model = ForwardModel(PlumeConfig())
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_smooth_nonnegative_and_finite_everywhere(backend):
+    model = ForwardModel(PlumeConfig(), ForwardConfig(backend=backend))
     rng = np.random.default_rng(0)
     theta = rng.uniform([0, 0, 0], [256, 128, 12], size=(3, 40, 3))
     pts = np.concatenate([rng.uniform([0, 0, 0], [256, 128, 60], size=(3, 50, 3)), theta[:, :5]], axis=1)
@@ -91,22 +114,39 @@ def test_smooth_nonnegative_and_finite_everywhere():
         c = model.predict(pts, wind, theta)
         assert c.shape == (3, 40, 55) and c.dtype == np.float64
         assert np.all(np.isfinite(c)) and np.all(c >= 0)
-    # upwind of the source the concentration fades smoothly: monotone along the upwind axis
+    # upwind of the source the concentration fades smoothly: monotone along the upwind axis, strictly
+    # while above the kernels' cutoff (terms below e^-40 of their peak count 0)
     line = np.array([[60.0 - s, 60.0, 3.0] for s in np.linspace(0, 30, 31)])[None]
     c = model.at(line, np.array([[1.5, 0, 0]]), np.array([[60.0, 60.0, 3.0]]))[0]
-    assert np.all(np.diff(c) < 0) and c[0] > 1e3 * c[-1]
+    assert np.all(np.diff(c) <= 0) and np.all(np.diff(c)[c[1:] > 1e-18] < 0) and c[0] > 1e3 * c[-1]
 
 
-def test_calm_wind_uses_the_floor_speed_along_x():
-    model = ForwardModel(PlumeConfig(), ForwardConfig(min_wind_speed=0.2))
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_calm_wind_uses_the_floor_speed_along_x(backend):
+    model = ForwardModel(PlumeConfig(), ForwardConfig(min_wind_speed=0.2, backend=backend))
     pts = np.array([[[70.0, 60.0, 5.0], [50.0, 65.0, 2.0]]])
     th = np.array([[60.0, 60.0, 3.0]])
     np.testing.assert_allclose(model.at(pts, np.zeros((1, 3)), th), model.at(pts, [[0.2, 0, 0]], th))
     np.testing.assert_allclose(model.at(pts, [[0.0, 0.05, 0]], th), model.at(pts, [[0.0, 0.2, 0]], th))
 
 
-def test_shapes_and_per_point_wind_agree():
-    model = ForwardModel(PlumeConfig())
+def test_the_warp_kernels_give_the_numpy_model():
+    """Both backends evaluate the same closed form in float32: equal to ~1e-4 relative wherever the
+    concentration is above the kernels' cutoff, over random sources, points (near the ground, upwind,
+    far crosswind) and winds (calm ones included)."""
+    rng = np.random.default_rng(5)
+    theta = rng.uniform([0, 0, 0], [256, 128, 12], size=(4, 300, 3))
+    pts = rng.uniform([0, 0, 0], [256, 128, 60], size=(4, 40, 3))
+    wind = np.concatenate([rng.normal([1.5, 0.0, 0.0], 1.0, (3, 40, 3)), np.zeros((1, 40, 3))])
+    want = ForwardModel(PlumeConfig()).predict(pts, wind, theta)
+    got = ForwardModel(PlumeConfig(), ForwardConfig(backend="warp")).predict(pts, wind, theta)
+    assert want.max() > 1e-3 and np.mean(want > 1e-9) > 0.05          # the plume is hit, not just tails
+    np.testing.assert_allclose(got, want, rtol=2e-4, atol=1e-15)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_shapes_and_per_point_wind_agree(backend):
+    model = ForwardModel(PlumeConfig(), ForwardConfig(backend=backend))
     rng = np.random.default_rng(1)
     pts = rng.uniform(0, 100, (2, 7, 3))
     hyp = rng.uniform(0, 100, (2, 4, 3))
@@ -123,3 +163,5 @@ def test_source_bounds():
     assert source_bounds(PlumeConfig()) == ((0.0, 256.0), (0.0, 128.0), (0.0, 12.0))
     with pytest.raises(ConfigError):
         ForwardConfig(min_wind_speed=0.0)
+    with pytest.raises(ConfigError, match="backend"):
+        ForwardConfig(backend="cuda")

@@ -3,9 +3,9 @@ known source from forward-model data along a survey, window bookkeeping."""
 import numpy as np
 import pytest
 
-from gsl_mujoco.config import ConfigError, MLEConfig, PlumeConfig, SensorConfig
+from gsl_mujoco.config import ConfigError, ForwardConfig, MLEConfig, PlumeConfig, SensorConfig
 from gsl_mujoco.estimation.forward import ForwardModel
-from gsl_mujoco.estimation.mle import MLE, projected_correlation
+from gsl_mujoco.estimation.mle import MLE, ScoreMemo, projected_correlation
 
 PLUME = PlumeConfig()
 
@@ -48,6 +48,47 @@ def test_projected_correlation_mask_equals_dropping_samples():
                                projected_correlation(Y[:, :7], A[:, :, :7], 1e-3), rtol=1e-12)
 
 
+@pytest.mark.parametrize("nonnegative", [False, True])
+def test_fused_correlation_kernel_equals_the_score_of_the_predictions(nonnegative):
+    """ForwardModel.correlation (one thread sums a hypothesis over the window) = Eq. (proj_mle) of
+    ForwardModel.predict, with a mask and per-sample winds; float32 model, float64 sums."""
+    model = ForwardModel(PLUME, ForwardConfig(backend="warp"))
+    rng = np.random.default_rng(2)
+    pts = rng.uniform([40, 30, 2], [200, 100, 20], (3, 50, 3))
+    wind = rng.normal([1.5, 0.2, 0.0], 0.3, (3, 50, 3))
+    hyp = rng.uniform([0, 0, 0], [256, 128, 12], (3, 30, 3))
+    hyp[:, 0] = [50, 50, 5]                      # a hypothesis the samples come from: a large score
+    Y = model.predict(pts, wind, hyp[:, :1])[:, 0] + 1e-4 * rng.normal(size=(3, 50))
+    mask = rng.uniform(size=(3, 50)) < 0.7
+    mask[2] = False                              # an empty window scores 0
+    want = projected_correlation(Y, model.predict(pts, wind, hyp), 1e-9, mask, nonnegative)
+    got = model.correlation(Y, mask, pts, wind, hyp, 1e-9, nonnegative)
+    assert got.shape == (3, 30) and got.dtype == np.float64
+    np.testing.assert_allclose(got, want, rtol=2e-4, atol=1e-6 * want.max())
+    assert np.all(got[2] == 0) and np.all(np.argmax(got[:2], 1) == 0)
+
+
+def test_score_memo_scores_each_distinct_position_once_and_returns_full_scores():
+    """Repeated positions (within a call, or from the previous call) are not evaluated again, and
+    every returned score equals a full evaluation."""
+    rng = np.random.default_rng(3)
+    score_of = lambda cand: np.sin(cand @ np.array([1.0, 2.0, 3.0]))      # any deterministic score
+    calls = []
+
+    def evaluate(cand, todo):
+        calls.append(int(todo.sum()))
+        return np.where(todo, score_of(cand), np.nan)
+
+    memo = ScoreMemo(evaluate)
+    a = rng.integers(0, 5, (2, 27, 3)).astype(float)       # many repeats inside the set
+    np.testing.assert_array_equal(memo(a), score_of(a))
+    assert calls[0] == sum(len(np.unique(a[w], axis=0)) for w in range(2)) < a.shape[0] * a.shape[1]
+    b = a + np.array([1.0, 0.0, 0.0])                      # a shifted stencil: overlaps the last one
+    np.testing.assert_array_equal(memo(b), score_of(b))
+    new = sum(len({tuple(p) for p in b[w]} - {tuple(p) for p in a[w]}) for w in range(2))
+    assert calls[1] == new < sum(len(np.unique(b[w], axis=0)) for w in range(2))
+
+
 def survey(nworld, seed):
     """Sources, winds and a lawnmower of crosswind legs from 5 m upwind to 45 m downwind."""
     rng = np.random.default_rng(seed)
@@ -73,10 +114,12 @@ def run_survey(mle, src, wind, path, noise, rng):
     return mle.estimate()
 
 
-def test_recovers_source_noise_free_within_one_fine_cell():
+@pytest.mark.parametrize("backend", ["numpy", "warp"])
+def test_recovers_source_noise_free_within_one_fine_cell(backend):
     src, wind, path = survey(6, seed=3)
     # eps_mle ~ 0: with exact data the regulariser's pull toward the path is the only bias left
-    mle = MLE(MLEConfig(alpha=0.0, window=len(path), eps_mle=1e-12), PLUME, nworld=6)
+    mle = MLE(MLEConfig(alpha=0.0, window=len(path), eps_mle=1e-12), PLUME, nworld=6,
+              forward_cfg=ForwardConfig(backend=backend))
     theta, valid = run_survey(mle, src, wind, path, 0.0, np.random.default_rng(0))
     assert valid.all()
     err = np.abs(theta - src)

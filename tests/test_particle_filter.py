@@ -46,6 +46,22 @@ def test_concentrates_on_the_true_source():
     assert np.all(pf.particles >= pf.bounds[:, 0]) and np.all(pf.particles <= pf.bounds[:, 1])
 
 
+def test_axis_order_is_the_sort_of_the_particles_through_updates_resamplings_and_resets():
+    """The cached per-coordinate sort (for the W1 reward) always equals a fresh stable argsort."""
+    src, wind = np.array([[100.0, 60.0, 4.0]] * 3), np.array([[1.5, 0.4, 0.0]] * 3)
+    model = ForwardModel(PLUME)
+    pf = ParticleFilter(ParticleFilterConfig(particles=500), PLUME, nworld=3, seed=4)
+    resampled = np.zeros(3, int)
+    for step, r in enumerate(lawnmower(src, wind)):
+        y = model.at(r[:, None], wind, src)[:, 0] + SENSOR.bias
+        pf.update(y, r, wind, mask=np.array([True, True, step % 2 == 0]))
+        resampled += pf.resampled
+        if step == 30:
+            pf.reset([1])
+        np.testing.assert_array_equal(pf.axis_order, np.argsort(pf.particles, axis=1, kind="stable"))
+    assert np.all(resampled > 0)
+
+
 def test_ess_drops_and_resampling_restores_it():
     src = np.array([[100.0, 60.0, 4.0]])
     wind = np.array([[1.5, 0.0, 0.0]])
@@ -137,7 +153,8 @@ def test_worlds_draw_from_their_own_streams():
 
 def test_fading_memory_and_prior_particles_recover_from_a_wrong_mode():
     """A filter that has converged on a wrong source finds the true one once the data change: with
-    fading memory and light prior particles it moves there; the plain Bayes filter stays stuck."""
+    fading memory and light prior particles it often moves there (whether it does in one run depends
+    on its resampling draws: 56-75% of 32 seeds), while the plain Bayes filter never does."""
     wind = np.array([[1.5, 0.0, 0.0]])
     model = ForwardModel(PLUME)
     wrong, true = np.array([[60.0, 30.0, 4.0]]), np.array([[160.0, 90.0, 4.0]])
@@ -146,10 +163,8 @@ def test_fading_memory_and_prior_particles_recover_from_a_wrong_mode():
         return [np.array([[src[0, 0] + s, src[0, 1] + c, 5.0]]) for s in (8.0, 16.0, 30.0)
                 for c in np.linspace(-12, 12, 9)]
 
-    errors = {}
-    for name, cfg in (("plain", ParticleFilterConfig(forgetting=1.0, prior_fraction=0.0, anchor_fraction=0.0)),
-                      ("fading", ParticleFilterConfig())):
-        pf = ParticleFilter(cfg, PLUME, 1, seed=7)
+    def final_error(cfg, seed):
+        pf = ParticleFilter(cfg, PLUME, 1, seed=seed)
         for _ in range(3):                                  # converge on the wrong source first
             for r in survey(wrong):
                 pf.update(model.at(r[:, None], wind, wrong)[:, 0] + SENSOR.bias, r, wind)
@@ -157,8 +172,12 @@ def test_fading_memory_and_prior_particles_recover_from_a_wrong_mode():
         for _ in range(12):                                 # then the plume comes from elsewhere
             for r in survey(true) + survey(wrong):
                 pf.update(model.at(r[:, None], wind, true)[:, 0] + SENSOR.bias, r, wind)
-        errors[name] = float(np.linalg.norm(pf.estimate - true))
-    assert errors["fading"] < 5.0 < errors["plain"], errors
+        return float(np.linalg.norm(pf.estimate - true))
+
+    plain = ParticleFilterConfig(forgetting=1.0, prior_fraction=0.0, anchor_fraction=0.0)
+    assert all(final_error(plain, seed) > 50.0 for seed in range(2))
+    recovered = sum(final_error(ParticleFilterConfig(), seed) < 5.0 for seed in range(8))
+    assert recovered >= 3, recovered
 
 
 def test_anchor_particles_are_drawn_around_the_anchor_with_little_mass():

@@ -69,6 +69,11 @@ def test_posterior_shift_mixes_resampled_and_reweighted_worlds():
     w0, w1 = rng.random((2, 3, 200))
     want = sum(wasserstein1_weighted(now[:, :, d], w1, prev[:, :, d], w0) for d in range(3))
     np.testing.assert_allclose(posterior_shift(prev, w0, now, w1), want, rtol=1e-10, atol=1e-14)
+    # a held sort of the current particles (ParticleFilter.axis_order) gives the same shift, bit for bit
+    order = np.argsort(now, axis=1, kind="stable")
+    np.testing.assert_array_equal(posterior_shift(prev, w0, now, w1, order), posterior_shift(prev, w0, now, w1))
+    with pytest.raises(ValueError, match="order"):
+        wasserstein1_same_support(now[:, :, 0], w0, w1, order[:, :10, 0])
 
 
 def test_r_emd_deadzone_gain_and_ceiling():

@@ -24,6 +24,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--vehicle", choices=("kinematic", "quadrotor"), default="kinematic")
     parser.add_argument("--compare", type=int, default=16,
                         help="worlds for the batched-vs-separate comparison (0: skip)")
+    parser.add_argument("--forward-backend", choices=("numpy", "warp"), default="numpy",
+                        help="the estimators' forward model (ForwardConfig.backend): numpy on the host, or "
+                             "Warp kernels on --device")
     parser.add_argument("--workers", default="1,2",
                         help="process counts to compare on the vector env, with the largest --nworld plume "
                              "worlds and each --drones-per-plume ('' skips)")
@@ -57,6 +60,11 @@ def memory_bytes(device: str):
         return None
 
 
+def backend(args) -> dict:
+    """Mission keywords that select the forward model's backend."""
+    return {"autonomy_overrides": {"forward.backend": args.forward_backend}}
+
+
 def separate_vs_batched(args, n: int) -> dict:
     """n single-world Missions stepped one after another vs one Mission of n worlds."""
     from gsl_mujoco.mission import Mission
@@ -64,7 +72,8 @@ def separate_vs_batched(args, n: int) -> dict:
     from ._common import run_mission
 
     stage = f"stage{args.stage}"
-    singles = [Mission(stage, nplume=1, vehicle=args.vehicle, device=args.device, seed=i) for i in range(n)]
+    singles = [Mission(stage, nplume=1, vehicle=args.vehicle, device=args.device, seed=i, **backend(args))
+               for i in range(n)]
     obs = [m.reset() for m in singles]
     rng = np.random.default_rng(0)
     for _ in range(args.warmup):
@@ -74,7 +83,7 @@ def separate_vs_batched(args, n: int) -> dict:
         obs = [m.step(rng.uniform(-1, 1, (1, 3)))[0] for m in singles]
     separate = args.steps * n / (time.perf_counter() - t0)
     batched = run_mission(Mission(stage, nplume=n, vehicle=args.vehicle, device=args.device, seed=0,
-                                  profile=True), args.steps, args.warmup)["agent_steps_per_s"]
+                                  profile=True, **backend(args)), args.steps, args.warmup)["agent_steps_per_s"]
     return {"worlds": n, "separate_agent_steps_per_s": separate, "batched_agent_steps_per_s": batched,
             "speedup": batched / separate, "target_speedup": 8}
 
@@ -87,7 +96,7 @@ def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
     out = []
     for workers in counts:
         env = GSLVectorEnv(f"stage{args.stage}", num_plumes=plumes, drones_per_plume=dpp, vehicle=args.vehicle,
-                           device=args.device, seed=0, workers=workers)
+                           device=args.device, seed=0, workers=workers, **backend(args))
         env.reset(seed=0)
         rng = np.random.default_rng(0)
         for _ in range(args.warmup):
@@ -111,13 +120,14 @@ def run(args) -> dict:
     from ._common import int_list, run_mission
 
     device = resolve_device(args.device)
-    out = {"device": device, "stage": args.stage, "vehicle": args.vehicle, "runs": []}
+    out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
+           "forward_backend": args.forward_backend, "runs": []}
     for dpp in int_list(args.drones_per_plume):
         for n in int_list(args.nworld):
             gc.collect()              # free the previous run's arrays before counting this one's
             before = memory_bytes(device)
             m = Mission(f"stage{args.stage}", nplume=n, drones_per_plume=dpp, vehicle=args.vehicle,
-                        device=device, seed=0, profile=True)
+                        device=device, seed=0, profile=True, **backend(args))
             used = memory_bytes(device)
             res = run_mission(m, args.steps, args.warmup, policy_forward("cuda" if device.startswith("cuda")
                                                                          else "cpu", m.nworld))

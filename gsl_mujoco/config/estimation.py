@@ -37,9 +37,13 @@ class ForwardConfig:
     # Oldest puff age integrated over; None: the puff world's ring buffer, puff_capacity * tau_e
     # = 1024 * 0.2 s = 204.8 s (sim), since older puffs no longer exist there.
     max_age: float | None = None         # [s]
+    # Implementation (estimation/forward.py): "numpy" (the reference, on the host) or "warp" (Warp
+    # kernels on the mission's device, with the MLE's fused window scores: for GPU rollouts). Ours.
+    backend: str = "numpy"
 
     def __post_init__(self):
         check_positive("min_wind_speed", self.min_wind_speed)
+        check_choice("backend", self.backend, ("numpy", "warp"))
         if self.max_age is not None:
             check_positive("max_age", self.max_age)
 

@@ -18,8 +18,13 @@ a0 = [(r - theta) . u]^+ / |u|^2, the path is linearised about x(a0), and the Ga
 integrated exactly between the ages 0 and A (two erf terms). Far downwind this is the classic
 ground-reflected Gaussian plume Q / (2 pi |u| sigma_y sigma_z) exp(...) (the erf terms -> 1); near the
 source and upwind it stays smooth: the erf of the release time a = 0 takes the concentration to 0
-upwind over the along-wind puff size instead of a step. One pass, no quadrature nodes: ~40 array
-operations per (hypothesis, point) pair (~100 ns on one CPU core).
+upwind over the along-wind puff size instead of a step.
+
+Two implementations of the same closed form (ForwardConfig.backend): "numpy" (~40 array operations
+per (hypothesis, point) pair, ~100 ns on one CPU core; the reference, used for the README's tables)
+and "warp" (forward_kernels.py: one float32 thread per pair, or per hypothesis summing Eq. (proj_mle)
+over a window, on the CPU or next to the plume on its GPU; a term whose Gaussian factor is below
+e^-40 counts 0 there without its erf terms). They agree to ~1e-4 relative (tests/test_forward.py).
 
 Accuracy against a dense sum of puffs (tests/test_forward.py): within 3% from ~40 m downwind; within
 ~20 m of the source, where the buoyant rise (4.55 m/s) curves the path, within a factor of about 2 on
@@ -31,9 +36,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import warp as wp
 
 from ..config import ConfigError, PlumeConfig
 from ..config.estimation import SOURCE_Z_MAX, ForwardConfig
+from ..warp_util import resolve_device
+from . import forward_kernels as K
 
 __all__ = ["ForwardModel", "source_bounds", "erf"]
 
@@ -66,15 +74,17 @@ def check_bounds(bounds) -> np.ndarray:
 
 
 class ForwardModel:
-    """C(r_j; theta) for many hypotheses theta at many sensor points, batched over worlds.
+    """C(r_j; theta) for many hypotheses theta at many sensor points, batched over worlds; with the
+    "warp" backend on `device`.
 
     Inputs may be any float dtype; the pairwise model runs in float32 (numpy's float64 exp is an
     order of magnitude slower, and 7 digits are far below the model's own error), results are float64.
     """
 
-    def __init__(self, plume_cfg: PlumeConfig, cfg: ForwardConfig = ForwardConfig()):
+    def __init__(self, plume_cfg: PlumeConfig, cfg: ForwardConfig = ForwardConfig(), device: str = "cpu"):
         self.plume_cfg = plume_cfg
         self.cfg = cfg
+        self.device = resolve_device(device)
         self.q = float(plume_cfg.emission_rate)
         self.var0 = float(plume_cfg.sigma0 ** 2 + plume_cfg.release_jitter ** 2)
         spread = 2.0 if plume_cfg.langevin else 1.0                  # puff growth (+ Langevin centre spread)
@@ -83,20 +93,22 @@ class ForwardModel:
         self.c_b = float(plume_cfg.buoyancy_decay)
         self.max_age = float(cfg.max_age if cfg.max_age is not None else
                              plume_cfg.puff_capacity * plume_cfg.release_interval)
+        self.params = K.PlumeParams()
+        for name, value in (("q", self.q), ("var0", self.var0), ("var_rate", wp.vec3(*self.var_rate)),
+                            ("a_b", self.a_b), ("c_b", self.c_b), ("max_age", self.max_age),
+                            ("min_speed", float(cfg.min_wind_speed))):
+            setattr(self.params, name, value)
 
     # --- public API ---
     def predict(self, points, wind, hypotheses) -> np.ndarray:
         """points (W,N,3), wind (W,3) or (W,N,3), hypotheses (W,H,3) -> C (W,H,N) [kg/m^3]."""
-        r = np.asarray(points, dtype=np.float32)
-        th = np.asarray(hypotheses, dtype=np.float32)
-        u = np.asarray(wind, dtype=np.float32)
-        if r.ndim != 3 or r.shape[-1] != 3 or th.ndim != 3 or th.shape[-1] != 3 or th.shape[0] != r.shape[0]:
-            raise ValueError(f"points {r.shape} and hypotheses {th.shape} must be (W,N,3) and (W,H,3)")
-        if u.shape == (r.shape[0], 3):
-            u = u[:, None, :]
-        elif u.shape != r.shape:
-            raise ValueError(f"wind {u.shape} must be (W,3) or (W,N,3) with points {r.shape}")
-        u = self._floor_speed(np.broadcast_to(u, r.shape)[:, None])   # (W,1,N,3)
+        r, u, th = self._inputs(points, wind, hypotheses)
+        if self.cfg.backend == "warp":
+            out = wp.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=float, device=self.device)
+            wp.launch(K.predict, dim=out.shape, inputs=[self._vec3(r), self._vec3(u), self._vec3(th), self.params],
+                      outputs=[out], device=self.device)
+            return out.numpy().astype(np.float64)
+        u = self._floor_speed(np.asarray(u)[:, None])                 # (W,1,N,3)
         d = [r[:, None, :, i] - th[:, :, None, i] for i in range(3)]  # r - theta, each (W,H,N)
         zsum = r[:, None, :, 2] + th[:, :, None, 2]                   # r_z + theta_z, for the image
         with np.errstate(over="ignore", invalid="ignore"):            # absurd winds give inf/NaN, not noise
@@ -108,6 +120,54 @@ class ForwardModel:
         if th.ndim != 2 or th.shape[-1] != 3:
             raise ValueError(f"theta {th.shape} must be (W,3)")
         return self.predict(points, wind, th[:, None, :])[:, 0, :]
+
+    def correlation(self, Y, mask, points, wind, hypotheses, eps_mle: float, nonnegative: bool,
+                    todo=None) -> np.ndarray:
+        """Eq. (proj_mle) of hypotheses (W,H,3) against the samples Y (W,N) at points (W,N,3) in winds
+        (W,N,3) where mask (W,N) is True -> (W,H) float64; the same score as
+        mle.projected_correlation(Y, self.predict(points, wind, hypotheses), ...), without the (W,H,N)
+        predictions (each thread sums its hypothesis over the window). todo (W,H) bool, optional:
+        only those hypotheses are evaluated, the others score 0. Needs the "warp" backend."""
+        if self.cfg.backend != "warp":
+            raise ConfigError(f"ForwardModel.correlation needs backend 'warp' (got {self.cfg.backend!r})")
+        r, u, th = self._inputs(points, wind, hypotheses)
+        Y = np.asarray(Y, dtype=float)
+        m = np.asarray(mask, dtype=bool)
+        if Y.shape != r.shape[:2] or m.shape != Y.shape:
+            raise ValueError(f"Y {Y.shape} and mask {m.shape} must be (W,N) with points {r.shape}")
+        n = m.sum(axis=1).astype(float)
+        yc = (Y - np.where(m, Y, 0.0).sum(axis=1, keepdims=True) / np.maximum(n, 1.0)[:, None]) * m
+        todo = np.ones(th.shape[:2], np.int32) if todo is None else np.asarray(todo).astype(np.int32)
+        if todo.shape != th.shape[:2]:
+            raise ValueError(f"todo {todo.shape} must be (W,H) with hypotheses {th.shape}")
+        score = wp.empty(th.shape[:2], dtype=wp.float64, device=self.device)
+        wp.launch(K.correlation, dim=score.shape,
+                  inputs=[self._scalars(yc), self._scalars(m), self._vec3(r), self._vec3(u), self._vec3(th),
+                          wp.array(todo, dtype=wp.int32, device=self.device), self._scalars(n),
+                          float(eps_mle), int(bool(nonnegative)), self.params],
+                  outputs=[score], device=self.device)
+        return score.numpy()
+
+    # --- conversions ---
+    @staticmethod
+    def _inputs(points, wind, hypotheses) -> tuple:
+        """float32 points (W,N,3), per-point wind (W,N,3) and hypotheses (W,H,3), shapes checked."""
+        r = np.asarray(points, dtype=np.float32)
+        th = np.asarray(hypotheses, dtype=np.float32)
+        u = np.asarray(wind, dtype=np.float32)
+        if r.ndim != 3 or r.shape[-1] != 3 or th.ndim != 3 or th.shape[-1] != 3 or th.shape[0] != r.shape[0]:
+            raise ValueError(f"points {r.shape} and hypotheses {th.shape} must be (W,N,3) and (W,H,3)")
+        if u.shape == (r.shape[0], 3):
+            u = np.broadcast_to(u[:, None, :], r.shape)
+        elif u.shape != r.shape:
+            raise ValueError(f"wind {u.shape} must be (W,3) or (W,N,3) with points {r.shape}")
+        return r, u, th
+
+    def _vec3(self, x: np.ndarray) -> wp.array:
+        return wp.array(np.ascontiguousarray(x, dtype=np.float32), dtype=wp.vec3, device=self.device)
+
+    def _scalars(self, x: np.ndarray) -> wp.array:
+        return wp.array(np.ascontiguousarray(x, dtype=np.float32), dtype=float, device=self.device)
 
     # --- the model ---
     def _floor_speed(self, u: np.ndarray) -> np.ndarray:

@@ -5,7 +5,9 @@ forward model driven by the fractional-filtered wind, Eq. (gl_weights), recorded
 The search is coarse-to-fine: the coarse grid's predictions are cached per window slot (each new
 sample costs one column of H_coarse forward evaluations), so a coarse pass is one product per
 world; then `refine_levels` 3x3x3 stencils at halving spacing around the `refine_top` best points, and a
-hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum.
+hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum. With the forward
+model's "warp" backend the refinement and the hill-climb run in the fused kernel
+ForwardModel.correlation, and repeated positions are not scored again (ScoreMemo).
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from ..config.estimation import ForwardConfig, MLEConfig
 from .forward import ForwardModel, check_bounds, source_bounds
 from .fractional import FractionalWindFilter
 
-__all__ = ["projected_correlation", "MLE"]
+__all__ = ["projected_correlation", "ScoreMemo", "MLE"]
 
 _STENCIL = np.stack(np.meshgrid(*([np.array([-1.0, 0.0, 1.0])] * 3), indexing="ij"), -1).reshape(-1, 3)
 _CENTRE = 13                                                    # index of (0, 0, 0) in _STENCIL
@@ -53,6 +55,38 @@ def projected_correlation(Y, A, eps_mle: float, mask=None, nonnegative: bool = F
     return np.where(n[:, None] > 0, score, 0.0)
 
 
+class ScoreMemo:
+    """Scores of one search's hypotheses, reused where a candidate repeats a position scored in the
+    previous call or earlier in the same call: the refinement stencils of the top hypotheses overlap,
+    and each hill-climb stencil shares 8-18 of its 27 points with the previous one. The scores are
+    those of a full evaluation (each hypothesis is scored on its own).
+
+    evaluate(cand (n,H,3), todo (n,H) bool) -> (n,H) scores (where todo)."""
+
+    def __init__(self, evaluate):
+        self.evaluate = evaluate
+        self.pos = None                                              # (n,K,3) last call's positions
+        self.score = None                                            # (n,K) and their scores
+        self.evaluated = 0                                           # hypotheses evaluated
+
+    def __call__(self, cand: np.ndarray) -> np.ndarray:
+        n, H, _ = cand.shape
+        first = np.all(cand[:, :, None] == cand[:, None], axis=3).argmax(axis=2)   # first equal index
+        score = np.zeros((n, H))
+        hit = np.zeros((n, H), bool)
+        if self.pos is not None:
+            same = np.all(cand[:, :, None] == self.pos[:, None], axis=3)          # (n,H,K)
+            hit = same.any(axis=2)
+            score = np.where(hit, np.take_along_axis(self.score, same.argmax(axis=2), axis=1), 0.0)
+        todo = ~hit & (first == np.arange(H))
+        if todo.any():
+            score = np.where(todo, self.evaluate(cand, todo), score)
+            self.evaluated += int(todo.sum())
+        score = np.take_along_axis(score, first, axis=1)             # duplicates take their first's
+        self.pos, self.score = cand, score
+        return score
+
+
 class MLE:
     """Sliding-window MLE of the source position for `nworld` drones.
 
@@ -61,12 +95,13 @@ class MLE:
     """
 
     def __init__(self, cfg: MLEConfig, plume_cfg: PlumeConfig, nworld: int = 1, bounds=None,
-                 sensor_cfg: SensorConfig | None = None, forward_cfg: ForwardConfig = ForwardConfig()):
+                 sensor_cfg: SensorConfig | None = None, forward_cfg: ForwardConfig = ForwardConfig(),
+                 device: str = "cpu"):
         check_int("nworld", nworld, 1)
         self.cfg, self.nworld = cfg, int(nworld)
         self.sensor_cfg = sensor_cfg or SensorConfig()
         self.bounds = check_bounds(source_bounds(plume_cfg) if bounds is None else bounds)
-        self.forward = ForwardModel(plume_cfg, forward_cfg)
+        self.forward = ForwardModel(plume_cfg, forward_cfg, device)
         self.wind_filter = FractionalWindFilter(cfg.alpha, cfg.wind_history, self.nworld)
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
         self.coarse_spacing = (hi - lo) / np.asarray(cfg.coarse, dtype=float)
@@ -162,8 +197,12 @@ class MLE:
         best = centres[:, 0]
         spacing = self.coarse_spacing.copy()
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
-        evaluate = lambda cand: projected_correlation(Y, self.forward.predict(R, U, cand), cfg.eps_mle,
-                                                      mask, cfg.nonnegative)
+        if self.forward.cfg.backend == "warp":     # fused kernel; each distinct position scored once
+            evaluate = ScoreMemo(lambda cand, todo: self.forward.correlation(Y, mask, R, U, cand, cfg.eps_mle,
+                                                                             cfg.nonnegative, todo))
+        else:
+            evaluate = lambda cand: projected_correlation(Y, self.forward.predict(R, U, cand), cfg.eps_mle,
+                                                          mask, cfg.nonnegative)
         for _ in range(cfg.refine_levels):
             spacing = spacing / 2.0
             cand = np.clip(centres[:, :, None, :] + _STENCIL * spacing, lo, hi).reshape(len(idx), -1, 3)

@@ -44,17 +44,19 @@ class ParticleFilter:
 
     def __init__(self, cfg: ParticleFilterConfig, plume_cfg: PlumeConfig, nworld: int = 1, bounds=None,
                  seed=0, sensor_cfg: SensorConfig | None = None,
-                 forward_cfg: ForwardConfig = ForwardConfig()):
+                 forward_cfg: ForwardConfig = ForwardConfig(), device: str = "cpu"):
         check_int("nworld", nworld, 1)
         self.cfg, self.nworld = cfg, int(nworld)
         self.sensor_cfg = sensor_cfg or SensorConfig()
         self.bounds = check_bounds(source_bounds(plume_cfg) if bounds is None else bounds)
-        self.forward = ForwardModel(plume_cfg, forward_cfg)
+        self.forward = ForwardModel(plume_cfg, forward_cfg, device)
         self.rngs = self._streams(seed)
         W, n = self.nworld, cfg.particles
         self.particles = np.zeros((W, n, 3))
         self.weights = np.full((W, n), 1.0 / n)
         self.resampled = np.zeros(W, dtype=bool)
+        self._order = np.zeros((W, n, 3), dtype=np.int64)            # axis_order's cache
+        self._order_stale = np.ones(W, dtype=bool)
         self.reset()
 
     # --- summaries ---
@@ -84,6 +86,17 @@ class ParticleFilter:
         return -np.sum(np.where(mass > 0, mass * np.log(np.where(mass > 0, mass, 1.0)), 0.0), axis=1)
 
     @property
+    def axis_order(self) -> np.ndarray:
+        """Per world and coordinate, the stable argsort of the particles (W,Np,3), for the W1 shift of
+        Eq. (r_emd). Particles only move at a reset or a resampling (12% of the tracking steps in the
+        rollout benchmark), so each world's order is sorted again only after those."""
+        stale = np.flatnonzero(self._order_stale)
+        if stale.size:
+            self._order[stale] = np.argsort(self.particles[stale], axis=1, kind="stable")
+            self._order_stale[stale] = False
+        return self._order
+
+    @property
     def ess(self) -> np.ndarray:
         """Effective sample size 1 / sum_i w_i^2 (W,)."""
         return 1.0 / np.sum(self.weights ** 2, axis=1)
@@ -110,6 +123,7 @@ class ParticleFilter:
             self.particles[w] = self.rngs[w].uniform(lo, hi, size=(self.cfg.particles, 3))
         self.weights[idx] = 1.0 / self.cfg.particles
         self.resampled[idx] = False
+        self._order_stale[idx] = True
 
     def log_likelihood(self, y, r, wind) -> np.ndarray:
         """ln p(y | theta_i) (W,Np): Eq. (pf_update)'s Gaussian on y - b - C(r; theta_i) with
@@ -164,6 +178,7 @@ class ParticleFilter:
         self.particles[idx] = np.clip(new, self.bounds[:, 0], self.bounds[:, 1])
         self._redraw_defensive(idx, anchor)
         self.resampled[idx] = True
+        self._order_stale[idx] = True
 
     def _redraw_defensive(self, idx: np.ndarray, anchor) -> None:
         """Equal weights, then the last particles of worlds idx: n_anchor around `anchor` (rows
