@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 
-from gsl_mujoco.config import PlumeConfig
+from gsl_mujoco.config import ForwardConfig, PlumeConfig
 from gsl_mujoco.estimation.forward import ForwardModel
 
 rng = np.random.default_rng(0)
@@ -18,7 +18,7 @@ mask = rng.uniform(size=(W, N)) < 0.9
 out = {}
 scores = {}
 for dev in ("cpu", "cuda"):
-    fm = ForwardModel(PlumeConfig(), device=dev)
+    fm = ForwardModel(PlumeConfig(), ForwardConfig(backend="warp"), device=dev)
     fm.correlation(Y[:2], mask[:2], pts[:2], wind[:2], hyp[:2], 4e-6, True)        # compile and load
     t = time.perf_counter()
     scores[dev] = fm.correlation(Y, mask, pts, wind, hyp, 4e-6, True)

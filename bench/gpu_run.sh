@@ -24,6 +24,11 @@ fi
 if [ -z "${SKIP_ROLLOUT:-}" ]; then
 timeout 240 $G bench rollout --device cuda --nworld 1,16,128 --drones-per-plume 1,8 --steps 40 --warmup 40 \
   --compare 16 --workers '' --json "$OUT/rollout.json" > /dev/null 2>> "$LOG"
+# the estimators' forward model on the GPU (ForwardConfig.backend warp), with the host's hotspots,
+# and the kernels' CUDA-vs-CPU agreement and cost per pair
+timeout 200 $G bench rollout --device cuda --forward-backend warp --nworld 128 --drones-per-plume 1 --steps 20 \
+  --warmup 200 --compare 16 --workers '' --hotspots 25 --json "$OUT/rollout_warp.json" > /dev/null 2>> "$LOG"
+timeout 60 python3 bench/gpu_kernels_check.py > "$OUT/kernels.json" 2>> "$LOG"
 # the autonomy is numpy on the host: worker processes (one CUDA context each) use its cores
 timeout 300 $G bench rollout --device cuda --nworld 128 --drones-per-plume 1,8 --steps 20 --warmup 20 \
   --compare 0 --workers 1,8,16 --json "$OUT/rollout_workers.json" > /dev/null 2>> "$LOG"

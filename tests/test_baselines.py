@@ -165,6 +165,8 @@ def test_overrides_reach_the_flying_stack_on_top_of_the_stage():
     from gsl_mujoco.mission import Mission
 
     m = Mission("stage2", method="emgr-pf-kl", autonomy_overrides={"supervisor.pf_fusion": "mle_valid",
-                                                                   "pf.particles": "500"})
+                                                                   "pf.particles": "500", "forward.backend": "warp"})
     assert m.onboard.cfg.supervisor.pf_fusion == "mle_valid" and m.onboard.pf.particles.shape[1] == 500
+    for block in (m.onboard.mle, m.onboard.pf):         # the estimators' model runs on the plume's device
+        assert block.forward.cfg.backend == "warp" and block.forward.device == m.plume.device
     assert m.onboard.cfg.flight_band == tuple(m.task.flight_band) and m.onboard.cfg.v_max == m.task.v_max

@@ -31,3 +31,31 @@ def test_a_disabled_timer_neither_syncs_nor_records():
 
 def test_cpu_kernels_need_no_sync():
     assert device_sync("cpu") is None
+
+
+def test_hotspots_rank_functions_by_their_own_time_per_step():
+    import cProfile
+    import time
+
+    from gsl_mujoco.benchmarks._common import hotspots
+
+    def busy():
+        t = time.perf_counter()
+        while time.perf_counter() - t < 0.02:
+            pass
+
+    def step():
+        busy()
+        sum(range(1000))
+
+    profile = cProfile.Profile()
+    profile.enable()
+    for _ in range(4):
+        step()
+    profile.disable()
+    rows = hotspots(profile, steps=4, top=3)
+    assert len(rows) == 3
+    assert rows[0]["own_ms_per_step"] >= rows[1]["own_ms_per_step"] >= rows[2]["own_ms_per_step"]
+    by_name = {r["function"]: r for r in hotspots(profile, steps=4, top=50)}
+    assert by_name["busy"]["calls_per_step"] == 1.0
+    assert by_name["step"]["cumulative_ms_per_step"] >= 20.0 > by_name["step"]["own_ms_per_step"]

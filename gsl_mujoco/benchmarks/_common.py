@@ -1,6 +1,8 @@
 """Helpers shared by the benchmarks."""
 from __future__ import annotations
 
+import cProfile
+import pstats
 import time
 
 import numpy as np
@@ -16,8 +18,19 @@ def int_list(text: str) -> list:
     return values
 
 
-def run_mission(mission, steps: int, warmup: int, policy=None, seed: int = 0) -> dict:
-    """Step a Mission `warmup` steps, then time `steps` steps; per-block ms per step from its timer."""
+def hotspots(profile: cProfile.Profile, steps: int, top: int) -> list:
+    """The `top` functions by own time of a profiled run: name, place, calls and ms per step (own and
+    including callees), e.g. to find the host-side cost of a block on a GPU machine."""
+    stats = pstats.Stats(profile).stats
+    rows = sorted(stats.items(), key=lambda kv: -kv[1][2])[:top]
+    return [{"function": name, "where": f"{file}:{line}", "calls_per_step": calls / steps,
+             "own_ms_per_step": 1e3 * own / steps, "cumulative_ms_per_step": 1e3 * cum / steps}
+            for (file, line, name), (_, calls, own, cum, _) in rows]
+
+
+def run_mission(mission, steps: int, warmup: int, policy=None, seed: int = 0, top: int = 0) -> dict:
+    """Step a Mission `warmup` steps, then time `steps` steps; per-block ms per step from its timer;
+    with top > 0 the timed steps also run under cProfile and the result lists its `top` hotspots."""
     rng = np.random.default_rng(seed)
     W = mission.nworld
     obs = mission.reset()
@@ -26,16 +39,24 @@ def run_mission(mission, steps: int, warmup: int, policy=None, seed: int = 0) ->
         obs = mission.step(act(obs))[0]
     mission.timer.reset()
     tracking = 0
+    profile = cProfile.Profile() if top > 0 else None
     t0 = time.perf_counter()
+    if profile is not None:
+        profile.enable()
     for _ in range(steps):
         with mission.timer("policy"):
             a = act(obs)
         obs, _, _, _, info = mission.step(a)
         tracking += int((info["phase"] == 1).sum())
+    if profile is not None:
+        profile.disable()
     wall = time.perf_counter() - t0
     blocks = mission.timer.ms_per_step(steps)
     blocks["other"] = max(0.0, 1e3 * wall / steps - sum(blocks.values()))
-    return {"worlds": W, "steps": steps, "wall_s": wall, "mission_steps_per_s": steps / wall,
-            "agent_steps_per_s": steps * W / wall, "phase1_fraction": tracking / (steps * W),
-            "ms_per_step": blocks,
-            "share": {k: v / (1e3 * wall / steps) for k, v in blocks.items()}}
+    out = {"worlds": W, "steps": steps, "wall_s": wall, "mission_steps_per_s": steps / wall,
+           "agent_steps_per_s": steps * W / wall, "phase1_fraction": tracking / (steps * W),
+           "ms_per_step": blocks,
+           "share": {k: v / (1e3 * wall / steps) for k, v in blocks.items()}}
+    if profile is not None:
+        out["hotspots"] = hotspots(profile, steps, top)
+    return out

@@ -27,6 +27,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--forward-backend", choices=("numpy", "warp"), default="numpy",
                         help="the estimators' forward model (ForwardConfig.backend): numpy on the host, or "
                              "Warp kernels on --device")
+    parser.add_argument("--hotspots", type=int, default=0, metavar="N",
+                        help="profile the timed steps of each run (cProfile) and list its N functions with the "
+                             "most own time (slows the run; 0: off)")
     parser.add_argument("--workers", default="1,2",
                         help="process counts to compare on the vector env, with the largest --nworld plume "
                              "worlds and each --drones-per-plume ('' skips)")
@@ -130,7 +133,7 @@ def run(args) -> dict:
                         device=device, seed=0, profile=True, **backend(args))
             used = memory_bytes(device)
             res = run_mission(m, args.steps, args.warmup, policy_forward("cuda" if device.startswith("cuda")
-                                                                         else "cpu", m.nworld))
+                                                                         else "cpu", m.nworld), top=args.hotspots)
             res.update(plume_worlds=n, drones_per_plume=dpp)
             if used is not None and before is not None:
                 res["device_bytes_per_plume_world"] = (used - before) / n
