@@ -62,10 +62,15 @@ def test_fused_correlation_kernel_equals_the_score_of_the_predictions(nonnegativ
     mask = rng.uniform(size=(3, 50)) < 0.7
     mask[2] = False                              # an empty window scores 0
     want = projected_correlation(Y, model.predict(pts, wind, hyp), 1e-9, mask, nonnegative)
-    got = model.correlation(Y, mask, pts, wind, hyp, 1e-9, nonnegative)
+    got = model.correlation(model.upload_window(Y, mask, pts, wind), hyp, 1e-9, nonnegative)
     assert got.shape == (3, 30) and got.dtype == np.float64
     np.testing.assert_allclose(got, want, rtol=2e-4, atol=1e-6 * want.max())
     assert np.all(got[2] == 0) and np.all(np.argmax(got[:2], 1) == 0)
+    todo = rng.uniform(size=(3, 30)) < 0.5           # skipped hypotheses score 0, the others the same
+    part = model.correlation(model.upload_window(Y, mask, pts, wind), hyp, 1e-9, nonnegative, todo)
+    np.testing.assert_array_equal(part, np.where(todo, got, 0.0))
+    with pytest.raises(ConfigError, match="backend"):
+        ForwardModel(PLUME).upload_window(Y, mask, pts, wind)
 
 
 def test_score_memo_scores_each_distinct_position_once_and_returns_full_scores():

@@ -121,31 +121,40 @@ class ForwardModel:
             raise ValueError(f"theta {th.shape} must be (W,3)")
         return self.predict(points, wind, th[:, None, :])[:, 0, :]
 
-    def correlation(self, Y, mask, points, wind, hypotheses, eps_mle: float, nonnegative: bool,
-                    todo=None) -> np.ndarray:
-        """Eq. (proj_mle) of hypotheses (W,H,3) against the samples Y (W,N) at points (W,N,3) in winds
-        (W,N,3) where mask (W,N) is True -> (W,H) float64; the same score as
-        mle.projected_correlation(Y, self.predict(points, wind, hypotheses), ...), without the (W,H,N)
-        predictions (each thread sums its hypothesis over the window). todo (W,H) bool, optional:
-        only those hypotheses are evaluated, the others score 0. Needs the "warp" backend."""
+    def upload_window(self, Y, mask, points, wind) -> wp.array:
+        """The samples Y (W,N) at points (W,N,3) in winds (W,N,3), those where mask (W,N) is True, as
+        one device array (W,N,8) for correlation(): Y centred over the masked samples, the mask, the
+        points, the winds. Needs the "warp" backend."""
         if self.cfg.backend != "warp":
-            raise ConfigError(f"ForwardModel.correlation needs backend 'warp' (got {self.cfg.backend!r})")
-        r, u, th = self._inputs(points, wind, hypotheses)
+            raise ConfigError(f"ForwardModel.upload_window needs backend 'warp' (got {self.cfg.backend!r})")
+        r, u, _ = self._inputs(points, wind, np.zeros((np.shape(points)[0], 0, 3)))
         Y = np.asarray(Y, dtype=float)
         m = np.asarray(mask, dtype=bool)
         if Y.shape != r.shape[:2] or m.shape != Y.shape:
             raise ValueError(f"Y {Y.shape} and mask {m.shape} must be (W,N) with points {r.shape}")
-        n = m.sum(axis=1).astype(float)
-        yc = (Y - np.where(m, Y, 0.0).sum(axis=1, keepdims=True) / np.maximum(n, 1.0)[:, None]) * m
-        todo = np.ones(th.shape[:2], np.int32) if todo is None else np.asarray(todo).astype(np.int32)
+        n = np.maximum(m.sum(axis=1), 1)[:, None]
+        yc = (Y - np.where(m, Y, 0.0).sum(axis=1, keepdims=True) / n) * m
+        packed = np.concatenate([yc[..., None], m[..., None], r, u], axis=2).astype(np.float32)
+        return wp.array(packed, dtype=float, device=self.device)
+
+    def correlation(self, window: wp.array, hypotheses, eps_mle: float, nonnegative: bool,
+                    todo=None) -> np.ndarray:
+        """Eq. (proj_mle) of hypotheses (W,H,3) against an upload_window() -> (W,H) float64: the same
+        score as mle.projected_correlation(Y, self.predict(points, wind, hypotheses), ...), without
+        the (W,H,N) predictions (each thread sums its hypothesis over the window), with one transfer
+        each way per call. todo (W,H) bool, optional: only those hypotheses are evaluated, the others
+        score 0."""
+        th = np.asarray(hypotheses, dtype=np.float32)
+        if th.ndim != 3 or th.shape[2] != 3 or th.shape[0] != window.shape[0]:
+            raise ValueError(f"hypotheses {th.shape} must be (W,H,3) with a window of {window.shape[0]} worlds")
+        todo = np.ones(th.shape[:2], bool) if todo is None else np.asarray(todo, dtype=bool)
         if todo.shape != th.shape[:2]:
             raise ValueError(f"todo {todo.shape} must be (W,H) with hypotheses {th.shape}")
+        packed = np.concatenate([th, todo[..., None].astype(np.float32)], axis=2)
         score = wp.empty(th.shape[:2], dtype=wp.float64, device=self.device)
         wp.launch(K.correlation, dim=score.shape,
-                  inputs=[self._scalars(yc), self._scalars(m), self._vec3(r), self._vec3(u), self._vec3(th),
-                          wp.array(todo, dtype=wp.int32, device=self.device), self._scalars(n),
-                          float(eps_mle), int(bool(nonnegative)), self.params],
-                  outputs=[score], device=self.device)
+                  inputs=[window, wp.array(packed, dtype=float, device=self.device), float(eps_mle),
+                          int(bool(nonnegative)), self.params], outputs=[score], device=self.device)
         return score.numpy()
 
     # --- conversions ---
@@ -166,8 +175,6 @@ class ForwardModel:
     def _vec3(self, x: np.ndarray) -> wp.array:
         return wp.array(np.ascontiguousarray(x, dtype=np.float32), dtype=wp.vec3, device=self.device)
 
-    def _scalars(self, x: np.ndarray) -> wp.array:
-        return wp.array(np.ascontiguousarray(x, dtype=np.float32), dtype=float, device=self.device)
 
     # --- the model ---
     def _floor_speed(self, u: np.ndarray) -> np.ndarray:

@@ -122,32 +122,35 @@ def predict(points: wp.array2d(dtype=wp.vec3), wind: wp.array2d(dtype=wp.vec3),
 
 
 @wp.kernel
-def correlation(y_centred: wp.array2d(dtype=float), weight: wp.array2d(dtype=float),
-                points: wp.array2d(dtype=wp.vec3), wind: wp.array2d(dtype=wp.vec3),
-                hypotheses: wp.array2d(dtype=wp.vec3), todo: wp.array2d(dtype=wp.int32),
-                count: wp.array(dtype=float), eps: float, nonnegative: int, m: PlumeParams,
-                score: wp.array2d(dtype=wp.float64)):
-    """Eq. (proj_mle) for hypothesis h of world w: (yc.a)^2 / (a.a - (1.a)^2 / n + eps) over the window
-    samples with weight 1 (n of them), yc the centred observations (0 where weight 0); sums in float64.
-    Hypotheses with todo 0 score 0 without being evaluated."""
+def correlation(window: wp.array3d(dtype=float), hypotheses: wp.array3d(dtype=float), eps: float,
+                nonnegative: int, m: PlumeParams, score: wp.array2d(dtype=wp.float64)):
+    """Eq. (proj_mle) for hypothesis h of world w: (yc.a)^2 / (a.a - (1.a)^2 / n + eps) over the n window
+    samples of weight 1; sums in float64. window[w, j] = (yc, weight, r, u): the centred observation
+    (0 where weight 0), the weight (0 or 1), the sample's position and wind; hypotheses[w, h] =
+    (theta, todo): hypotheses with todo 0 score 0 without being evaluated."""
     w, h = wp.tid()
-    n = count[w]
-    if n <= 0.0 or todo[w, h] == 0:
+    if hypotheses[w, h, 3] == 0.0:
         score[w, h] = wp.float64(0.0)
         return
-    theta = hypotheses[w, h]
+    theta = wp.vec3(hypotheses[w, h, 0], hypotheses[w, h, 1], hypotheses[w, h, 2])
+    n = int(0)
     num = wp.float64(0.0)
     sa = wp.float64(0.0)
     aa = wp.float64(0.0)
-    for j in range(y_centred.shape[1]):
-        if weight[w, j] > 0.0:
-            a = concentration(points[w, j], wind[w, j], theta, m)
-            num += wp.float64(y_centred[w, j] * a)
+    for j in range(window.shape[1]):
+        if window[w, j, 1] > 0.0:
+            r = wp.vec3(window[w, j, 2], window[w, j, 3], window[w, j, 4])
+            u = wp.vec3(window[w, j, 5], window[w, j, 6], window[w, j, 7])
+            a = concentration(r, u, theta, m)
+            num += wp.float64(window[w, j, 0] * a)
             sa += wp.float64(a)
             aa += wp.float64(a * a)
-    e = wp.float64(eps)
-    den = wp.max(aa - sa * sa / wp.float64(n) + e, e)
-    s = num * num / den
-    if nonnegative != 0 and num <= wp.float64(0.0):
-        s = wp.float64(0.0)
+            n += 1
+    s = wp.float64(0.0)
+    if n > 0:
+        e = wp.float64(eps)
+        den = wp.max(aa - sa * sa / wp.float64(n) + e, e)
+        s = num * num / den
+        if nonnegative != 0 and num <= wp.float64(0.0):
+            s = wp.float64(0.0)
     score[w, h] = s

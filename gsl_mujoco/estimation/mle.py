@@ -198,7 +198,8 @@ class MLE:
         spacing = self.coarse_spacing.copy()
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
         if self.forward.cfg.backend == "warp":     # fused kernel; each distinct position scored once
-            evaluate = ScoreMemo(lambda cand, todo: self.forward.correlation(Y, mask, R, U, cand, cfg.eps_mle,
+            window = self.forward.upload_window(Y, mask, R, U)               # once per search
+            evaluate = ScoreMemo(lambda cand, todo: self.forward.correlation(window, cand, cfg.eps_mle,
                                                                              cfg.nonnegative, todo))
         else:
             evaluate = lambda cand: projected_correlation(Y, self.forward.predict(R, U, cand), cfg.eps_mle,
