@@ -175,7 +175,6 @@ class ForwardModel:
     def _vec3(self, x: np.ndarray) -> wp.array:
         return wp.array(np.ascontiguousarray(x, dtype=np.float32), dtype=wp.vec3, device=self.device)
 
-
     # --- the model ---
     def _floor_speed(self, u: np.ndarray) -> np.ndarray:
         """Raise |u| to min_wind_speed, keeping the direction (+x for an exact zero)."""
