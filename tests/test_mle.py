@@ -73,6 +73,32 @@ def test_fused_correlation_kernel_equals_the_score_of_the_predictions(nonnegativ
         ForwardModel(PLUME).upload_window(Y, mask, pts, wind)
 
 
+def test_device_cache_of_predictions_scores_like_the_host_cache():
+    """The warp backend's coarse pass: columns written into a device cache one sample at a time
+    (ring slots, rows of some worlds only), then Eq. (proj_mle) from the cache = the numpy score of
+    the same predictions."""
+    model = ForwardModel(PLUME, ForwardConfig(backend="warp"))
+    rng = np.random.default_rng(6)
+    W, N = 3, 40
+    grid = rng.uniform([0, 0, 0], [256, 128, 12], (64, 3))
+    pts = rng.uniform([40, 30, 2], [200, 100, 20], (W, N, 3))
+    wind = rng.normal([1.5, 0.2, 0.0], 0.3, (W, N, 3))
+    cache = model.cache((W, len(grid), N))
+    for j in range(N):                               # one new sample per step, as MLE.add
+        rows = np.array([0, 2]) if j % 2 else np.arange(W)
+        model.predict_into(cache, rows, np.full(rows.size, j), pts[rows, j], wind[rows, j], model.vectors(grid))
+    Y = rng.uniform(0, 1e-3, (W, N))
+    mask = np.arange(N)[None, :] < np.array([[N], [N - 5], [N]])
+    rows = np.array([0, 2])
+    got = model.cached_correlation(cache, rows, model.upload_window(Y[rows], mask[rows], pts[rows], wind[rows]),
+                                   1e-9, True)
+    want = projected_correlation(Y[rows], ForwardModel(PLUME).predict(pts[rows], wind[rows],
+                                                                      np.broadcast_to(grid, (2,) + grid.shape)),
+                                 1e-9, mask[rows], True)
+    assert got.shape == (2, len(grid)) and want.max() > 0
+    np.testing.assert_allclose(got, want, rtol=2e-4, atol=1e-6 * want.max())
+
+
 def test_score_memo_scores_each_distinct_position_once_and_returns_full_scores():
     """Repeated positions (within a call, or from the previous call) are not evaluated again, and
     every returned score equals a full evaluation."""

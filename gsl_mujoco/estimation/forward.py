@@ -157,7 +157,45 @@ class ForwardModel:
                           int(bool(nonnegative)), self.params], outputs=[score], device=self.device)
         return score.numpy()
 
+    def cache(self, shape: tuple) -> wp.array:
+        """A zeroed device cache of predictions (W,H,N) for predict_into / cached_correlation."""
+        return wp.zeros(shape, dtype=float, device=self.device)
+
+    def predict_into(self, cache: wp.array, rows, slots, points, wind, hypotheses: wp.array) -> None:
+        """cache[rows[i], h, slots[i]] = C(points[i]; hypotheses[h]) in wind[i]: points, wind (n,3),
+        rows, slots (n,) ints, hypotheses a device vec3 array (H,) (e.g. from self.vectors)."""
+        rows, slots = (np.asarray(a, dtype=np.int32).reshape(-1) for a in (rows, slots))
+        pts, u = self._vectors_pair(points, wind, rows.size)
+        wp.launch(K.predict_into, dim=(rows.size, hypotheses.shape[0]),
+                  inputs=[pts, u, hypotheses, wp.array(rows, dtype=int, device=self.device),
+                          wp.array(slots, dtype=int, device=self.device), self.params],
+                  outputs=[cache], device=self.device)
+
+    def cached_correlation(self, cache: wp.array, rows, window: wp.array, eps_mle: float,
+                           nonnegative: bool) -> np.ndarray:
+        """Eq. (proj_mle) of the cached predictions of worlds rows (n,) against an upload_window()
+        of n worlds -> (n,H) float64 (the score of mle.projected_correlation on the same numbers)."""
+        rows = np.asarray(rows, dtype=np.int32).reshape(-1)
+        if window.shape[0] != rows.size or window.shape[1] != cache.shape[2]:
+            raise ValueError(f"window {window.shape} must hold {rows.size} worlds of {cache.shape[2]} slots")
+        score = wp.empty((rows.size, cache.shape[1]), dtype=wp.float64, device=self.device)
+        wp.launch(K.cached_correlation, dim=score.shape,
+                  inputs=[cache, wp.array(rows, dtype=int, device=self.device), window, float(eps_mle),
+                          int(bool(nonnegative))], outputs=[score], device=self.device)
+        return score.numpy()
+
+    def vectors(self, x) -> wp.array:
+        """Points (H,3) as a device vec3 array (H,), e.g. a fixed grid of hypotheses."""
+        return self._vec3(np.asarray(x, dtype=np.float32).reshape(-1, 3))
+
     # --- conversions ---
+    def _vectors_pair(self, points, wind, n: int) -> tuple:
+        pts = np.asarray(points, dtype=np.float32)
+        u = np.asarray(wind, dtype=np.float32)
+        if pts.shape != (n, 3) or u.shape != (n, 3):
+            raise ValueError(f"points {pts.shape} and wind {u.shape} must be ({n}, 3)")
+        return self._vec3(pts), self._vec3(u)
+
     @staticmethod
     def _inputs(points, wind, hypotheses) -> tuple:
         """float32 points (W,N,3), per-point wind (W,N,3) and hypotheses (W,H,3), shapes checked."""

@@ -6,6 +6,8 @@ no temporaries and runs on the CPU or, next to the plume, on a GPU:
 ``predict``      C (W,H,P) for H hypotheses at P points per world (the PF, KL, Gramians, planner).
 ``correlation``  the score of Eq. (proj_mle) for H hypotheses against a window of N samples per world,
                  fusing the model with the three sums Y.a, 1.a and a.a (no (W,H,N) array at all).
+``predict_into``, ``cached_correlation``  the same for a device-resident cache of predictions (the
+                 MLE's coarse grid): one column per new sample, and the scores from the cache.
 """
 from __future__ import annotations
 
@@ -122,6 +124,53 @@ def predict(points: wp.array2d(dtype=wp.vec3), wind: wp.array2d(dtype=wp.vec3),
 
 
 @wp.kernel
+def predict_into(points: wp.array(dtype=wp.vec3), wind: wp.array(dtype=wp.vec3),
+                 hypotheses: wp.array(dtype=wp.vec3), rows: wp.array(dtype=int), slots: wp.array(dtype=int),
+                 m: PlumeParams, cache: wp.array3d(dtype=float)):
+    """cache[rows[i], h, slots[i]] = C(points[i]; hypotheses[h]) in wind[i]: one new sample's column
+    of a cache of predictions (the MLE's coarse grid, one slot per window sample)."""
+    i, h = wp.tid()
+    cache[rows[i], h, slots[i]] = concentration(points[i], wind[i], hypotheses[h], m)
+
+
+@wp.func
+def projected_score(num: wp.float64, sa: wp.float64, aa: wp.float64, n: int, eps: float,
+                    nonnegative: int) -> wp.float64:
+    """Eq. (proj_mle) from the sums yc.a, 1.a and a.a over n samples (0 for n = 0, and for
+    num <= 0 when nonnegative)."""
+    s = wp.float64(0.0)
+    if n > 0:
+        e = wp.float64(eps)
+        den = wp.max(aa - sa * sa / wp.float64(n) + e, e)
+        s = num * num / den
+        if nonnegative != 0 and num <= wp.float64(0.0):
+            s = wp.float64(0.0)
+    return s
+
+
+@wp.kernel
+def cached_correlation(cache: wp.array3d(dtype=float), rows: wp.array(dtype=int),
+                       window: wp.array3d(dtype=float), eps: float, nonnegative: int,
+                       score: wp.array2d(dtype=wp.float64)):
+    """Eq. (proj_mle) of the cached predictions cache[rows[i], h, :] against window i (as in
+    correlation, slot j of the window is slot j of the cache)."""
+    i, h = wp.tid()
+    w = rows[i]
+    n = int(0)
+    num = wp.float64(0.0)
+    sa = wp.float64(0.0)
+    aa = wp.float64(0.0)
+    for j in range(window.shape[1]):
+        if window[i, j, 1] > 0.0:
+            a = cache[w, h, j]
+            num += wp.float64(window[i, j, 0] * a)
+            sa += wp.float64(a)
+            aa += wp.float64(a * a)
+            n += 1
+    score[i, h] = projected_score(num, sa, aa, n, eps, nonnegative)
+
+
+@wp.kernel
 def correlation(window: wp.array3d(dtype=float), hypotheses: wp.array3d(dtype=float), eps: float,
                 nonnegative: int, m: PlumeParams, score: wp.array2d(dtype=wp.float64)):
     """Eq. (proj_mle) for hypothesis h of world w: (yc.a)^2 / (a.a - (1.a)^2 / n + eps) over the n window
@@ -146,11 +195,4 @@ def correlation(window: wp.array3d(dtype=float), hypotheses: wp.array3d(dtype=fl
             sa += wp.float64(a)
             aa += wp.float64(a * a)
             n += 1
-    s = wp.float64(0.0)
-    if n > 0:
-        e = wp.float64(eps)
-        den = wp.max(aa - sa * sa / wp.float64(n) + e, e)
-        s = num * num / den
-        if nonnegative != 0 and num <= wp.float64(0.0):
-            s = wp.float64(0.0)
-    score[w, h] = s
+    score[w, h] = projected_score(num, sa, aa, n, eps, nonnegative)

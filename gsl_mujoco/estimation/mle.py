@@ -6,8 +6,10 @@ The search is coarse-to-fine: the coarse grid's predictions are cached per windo
 sample costs one column of H_coarse forward evaluations), so a coarse pass is one product per
 world; then `refine_levels` 3x3x3 stencils at halving spacing around the `refine_top` best points, and a
 hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum. With the forward
-model's "warp" backend the refinement and the hill-climb run in the fused kernel
-ForwardModel.correlation, and repeated positions are not scored again (ScoreMemo).
+model's "warp" backend the coarse cache lives on the model's device and every score is a kernel
+(ForwardModel.cached_correlation for the coarse pass, ForwardModel.correlation for the refinement
+and the hill-climb, which skip positions already scored: ScoreMemo); a search moves its window to
+the device once.
 """
 from __future__ import annotations
 
@@ -112,7 +114,14 @@ class MLE:
         self._y = np.zeros((W, N))
         self._r = np.zeros((W, N, 3))
         self._u = np.zeros((W, N, 3))
-        self._a_coarse = np.zeros((W, Hc, N), dtype=np.float32)      # forward model, cached per slot
+        # the coarse grid's predictions, cached per window slot: on the forward model's device with
+        # the "warp" backend (never read where a slot is empty, so resets leave it as it is)
+        self._on_device = self.forward.cfg.backend == "warp"
+        if self._on_device:
+            self._a_coarse = self.forward.cache((W, Hc, N))
+            self._grid = self.forward.vectors(self.coarse_grid)
+        else:
+            self._a_coarse = np.zeros((W, Hc, N), dtype=np.float32)
         self._count = np.zeros(W, dtype=np.int64)                    # samples added since reset
         self._dirty = np.zeros(W, dtype=np.int64)                  # samples since the last search
         self.theta = np.tile(self.bounds.mean(axis=1), (W, 1))
@@ -127,7 +136,7 @@ class MLE:
         """Empty the window and the wind history of the given worlds (all if None)."""
         idx = np.arange(self.nworld) if worlds is None else np.atleast_1d(np.asarray(worlds))
         self.wind_filter.reset(idx)
-        for buf in (self._y, self._r, self._u, self._a_coarse):
+        for buf in (self._y, self._r, self._u) + (() if self._on_device else (self._a_coarse,)):
             buf[idx] = 0.0
         self._count[idx] = 0
         self._dirty[idx] = 0
@@ -147,8 +156,11 @@ class MLE:
             return
         slot = self._count[idx] % self.cfg.window
         self._y[idx, slot], self._r[idx, slot], self._u[idx, slot] = y[idx], r[idx], u[idx]
-        grid = np.broadcast_to(self.coarse_grid, (idx.size,) + self.coarse_grid.shape)
-        self._a_coarse[idx, :, slot] = self.forward.predict(r[idx, None, :], u[idx], grid)[:, :, 0]
+        if self._on_device:
+            self.forward.predict_into(self._a_coarse, idx, slot, r[idx], u[idx], self._grid)
+        else:
+            grid = np.broadcast_to(self.coarse_grid, (idx.size,) + self.coarse_grid.shape)
+            self._a_coarse[idx, :, slot] = self.forward.predict(r[idx, None, :], u[idx], grid)[:, :, 0]
         self._count[idx] += 1
         self._dirty[idx] += 1
 
@@ -190,15 +202,18 @@ class MLE:
         mask = np.arange(cfg.window)[None, :] < filled[:, None]
         sel = slice(None) if idx.size == self.nworld else idx          # no copy when all worlds search
         Y, R, U = self._y[sel], self._r[sel], self._u[sel]
-        score = projected_correlation(Y, self._a_coarse[sel], cfg.eps_mle, mask, cfg.nonnegative)
+        if self._on_device:
+            window = self.forward.upload_window(Y, mask, R, U)               # once per search
+            score = self.forward.cached_correlation(self._a_coarse, idx, window, cfg.eps_mle, cfg.nonnegative)
+        else:
+            score = projected_correlation(Y, self._a_coarse[sel], cfg.eps_mle, mask, cfg.nonnegative)
         k = min(cfg.refine_top, score.shape[1])
         top = np.argsort(-score, axis=1)[:, :k]
         centres = self.coarse_grid[top]                                    # (n,k,3)
         best = centres[:, 0]
         spacing = self.coarse_spacing.copy()
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
-        if self.forward.cfg.backend == "warp":     # fused kernel; each distinct position scored once
-            window = self.forward.upload_window(Y, mask, R, U)               # once per search
+        if self._on_device:                       # fused kernel; each distinct position scored once
             evaluate = ScoreMemo(lambda cand, todo: self.forward.correlation(window, cand, cfg.eps_mle,
                                                                              cfg.nonnegative, todo))
         else:
