@@ -134,14 +134,20 @@ def predict_into(points: wp.array(dtype=wp.vec3), wind: wp.array(dtype=wp.vec3),
 
 
 @wp.func
-def projected_score(num: wp.float64, sa: wp.float64, aa: wp.float64, n: int, eps: float,
-                    nonnegative: int) -> wp.float64:
-    """Eq. (proj_mle) from the sums yc.a, 1.a and a.a over n samples (0 for n = 0, and for
-    num <= 0 when nonnegative)."""
+def add_sample(sums: wp.vec4d, yc: float, a: float) -> wp.vec4d:
+    """The sums (yc.a, 1.a, a.a, n) of Eq. (proj_mle), in float64, with one more sample."""
+    return sums + wp.vec4d(wp.float64(yc * a), wp.float64(a), wp.float64(a * a), wp.float64(1.0))
+
+
+@wp.func
+def projected_score(sums: wp.vec4d, eps: float, nonnegative: int) -> wp.float64:
+    """Eq. (proj_mle) from the sums (yc.a, 1.a, a.a, n) (0 for n = 0, and for yc.a <= 0 when
+    nonnegative)."""
+    num = sums[0]
     s = wp.float64(0.0)
-    if n > 0:
+    if sums[3] > wp.float64(0.0):
         e = wp.float64(eps)
-        den = wp.max(aa - sa * sa / wp.float64(n) + e, e)
+        den = wp.max(sums[2] - sums[1] * sums[1] / sums[3] + e, e)
         s = num * num / den
         if nonnegative != 0 and num <= wp.float64(0.0):
             s = wp.float64(0.0)
@@ -156,18 +162,11 @@ def cached_correlation(cache: wp.array3d(dtype=float), rows: wp.array(dtype=int)
     correlation, slot j of the window is slot j of the cache)."""
     i, h = wp.tid()
     w = rows[i]
-    n = int(0)
-    num = wp.float64(0.0)
-    sa = wp.float64(0.0)
-    aa = wp.float64(0.0)
+    sums = wp.vec4d()
     for j in range(window.shape[1]):
         if window[i, j, 1] > 0.0:
-            a = cache[w, h, j]
-            num += wp.float64(window[i, j, 0] * a)
-            sa += wp.float64(a)
-            aa += wp.float64(a * a)
-            n += 1
-    score[i, h] = projected_score(num, sa, aa, n, eps, nonnegative)
+            sums = add_sample(sums, window[i, j, 0], cache[w, h, j])
+    score[i, h] = projected_score(sums, eps, nonnegative)
 
 
 @wp.kernel
@@ -182,17 +181,10 @@ def correlation(window: wp.array3d(dtype=float), hypotheses: wp.array3d(dtype=fl
         score[w, h] = wp.float64(0.0)
         return
     theta = wp.vec3(hypotheses[w, h, 0], hypotheses[w, h, 1], hypotheses[w, h, 2])
-    n = int(0)
-    num = wp.float64(0.0)
-    sa = wp.float64(0.0)
-    aa = wp.float64(0.0)
+    sums = wp.vec4d()
     for j in range(window.shape[1]):
         if window[w, j, 1] > 0.0:
             r = wp.vec3(window[w, j, 2], window[w, j, 3], window[w, j, 4])
             u = wp.vec3(window[w, j, 5], window[w, j, 6], window[w, j, 7])
-            a = concentration(r, u, theta, m)
-            num += wp.float64(window[w, j, 0] * a)
-            sa += wp.float64(a)
-            aa += wp.float64(a * a)
-            n += 1
-    score[w, h] = projected_score(num, sa, aa, n, eps, nonnegative)
+            sums = add_sample(sums, window[w, j, 0], concentration(r, u, theta, m))
+    score[w, h] = projected_score(sums, eps, nonnegative)
