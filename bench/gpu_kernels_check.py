@@ -7,6 +7,7 @@ import numpy as np
 
 from gsl_mujoco.config import ForwardConfig, PlumeConfig
 from gsl_mujoco.estimation.forward import ForwardModel
+from gsl_mujoco.estimation.mle import centred
 
 rng = np.random.default_rng(0)
 W, H, N = 512, 81, 200
@@ -19,8 +20,9 @@ out = {}
 scores = {}
 for dev in ("cpu", "cuda"):
     fm = ForwardModel(PlumeConfig(), ForwardConfig(backend="warp"), device=dev)
-    fm.correlation(fm.upload_window(Y[:2], mask[:2], pts[:2], wind[:2]), hyp[:2], 4e-6, True)   # compile, load
-    window = fm.upload_window(Y, mask, pts, wind)
+    yc = centred(Y, mask.astype(float))
+    fm.correlation(fm.upload_window(yc[:2], mask[:2], pts[:2], wind[:2]), hyp[:2], 4e-6, True)   # compile, load
+    window = fm.upload_window(yc, mask, pts, wind)
     t = time.perf_counter()
     scores[dev] = fm.correlation(window, hyp, 4e-6, True)
     out[f"correlation_ns_per_pair_{dev}"] = (time.perf_counter() - t) / (W * H * mask.sum() / W) * 1e9

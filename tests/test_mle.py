@@ -5,7 +5,7 @@ import pytest
 
 from gsl_mujoco.config import ConfigError, ForwardConfig, MLEConfig, PlumeConfig, SensorConfig
 from gsl_mujoco.estimation.forward import ForwardModel
-from gsl_mujoco.estimation.mle import MLE, ScoreMemo, projected_correlation
+from gsl_mujoco.estimation.mle import MLE, ScoreMemo, centred, projected_correlation
 
 PLUME = PlumeConfig()
 
@@ -62,15 +62,16 @@ def test_fused_correlation_kernel_equals_the_score_of_the_predictions(nonnegativ
     mask = rng.uniform(size=(3, 50)) < 0.7
     mask[2] = False                              # an empty window scores 0
     want = projected_correlation(Y, model.predict(pts, wind, hyp), 1e-9, mask, nonnegative)
-    got = model.correlation(model.upload_window(Y, mask, pts, wind), hyp, 1e-9, nonnegative)
+    window = model.upload_window(centred(Y, mask.astype(float)), mask, pts, wind)
+    got = model.correlation(window, hyp, 1e-9, nonnegative)
     assert got.shape == (3, 30) and got.dtype == np.float64
     np.testing.assert_allclose(got, want, rtol=2e-4, atol=1e-6 * want.max())
     assert np.all(got[2] == 0) and np.all(np.argmax(got[:2], 1) == 0)
     todo = rng.uniform(size=(3, 30)) < 0.5           # skipped hypotheses score 0, the others the same
-    part = model.correlation(model.upload_window(Y, mask, pts, wind), hyp, 1e-9, nonnegative, todo)
+    part = model.correlation(window, hyp, 1e-9, nonnegative, todo)
     np.testing.assert_array_equal(part, np.where(todo, got, 0.0))
     with pytest.raises(ConfigError, match="backend"):
-        ForwardModel(PLUME).upload_window(Y, mask, pts, wind)
+        ForwardModel(PLUME).upload_window(centred(Y, mask.astype(float)), mask, pts, wind)
 
 
 def test_device_cache_of_predictions_scores_like_the_host_cache():
@@ -90,8 +91,8 @@ def test_device_cache_of_predictions_scores_like_the_host_cache():
     Y = rng.uniform(0, 1e-3, (W, N))
     mask = np.arange(N)[None, :] < np.array([[N], [N - 5], [N]])
     rows = np.array([0, 2])
-    got = model.cached_correlation(cache, rows, model.upload_window(Y[rows], mask[rows], pts[rows], wind[rows]),
-                                   1e-9, True)
+    window = model.upload_window(centred(Y[rows], mask[rows].astype(float)), mask[rows], pts[rows], wind[rows])
+    got = model.cached_correlation(cache, rows, window, 1e-9, True)
     want = projected_correlation(Y[rows], ForwardModel(PLUME).predict(pts[rows], wind[rows],
                                                                       np.broadcast_to(grid, (2,) + grid.shape)),
                                  1e-9, mask[rows], True)

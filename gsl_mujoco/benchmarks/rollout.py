@@ -117,11 +117,13 @@ def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
 
 
 def run(args) -> dict:
+    from gsl_mujoco.config._validate import check_int
     from gsl_mujoco.mission import Mission
     from gsl_mujoco.warp_util import resolve_device
 
     from ._common import int_list, run_mission
 
+    check_int("hotspots", args.hotspots, 0)
     device = resolve_device(args.device)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
            "forward_backend": args.forward_backend, "runs": []}

@@ -121,19 +121,17 @@ class ForwardModel:
             raise ValueError(f"theta {th.shape} must be (W,3)")
         return self.predict(points, wind, th[:, None, :])[:, 0, :]
 
-    def upload_window(self, Y, mask, points, wind) -> wp.array:
-        """The samples Y (W,N) at points (W,N,3) in winds (W,N,3), those where mask (W,N) is True, as
-        one device array (W,N,8) for correlation(): Y centred over the masked samples, the mask, the
-        points, the winds. Needs the "warp" backend."""
+    def upload_window(self, y_centred, mask, points, wind) -> wp.array:
+        """Window samples for correlation() as one device array (W,N,8): the observations centred
+        over the samples where mask (W,N) is True (mle.centred; 0 elsewhere), the mask, the points
+        (W,N,3) and the winds (W,N,3). Needs the "warp" backend."""
         if self.cfg.backend != "warp":
             raise ConfigError(f"ForwardModel.upload_window needs backend 'warp' (got {self.cfg.backend!r})")
         r, u, _ = self._inputs(points, wind, np.zeros((np.shape(points)[0], 0, 3)))
-        Y = np.asarray(Y, dtype=float)
+        yc = np.asarray(y_centred, dtype=float)
         m = np.asarray(mask, dtype=bool)
-        if Y.shape != r.shape[:2] or m.shape != Y.shape:
-            raise ValueError(f"Y {Y.shape} and mask {m.shape} must be (W,N) with points {r.shape}")
-        n = np.maximum(m.sum(axis=1), 1)[:, None]
-        yc = (Y - np.where(m, Y, 0.0).sum(axis=1, keepdims=True) / n) * m
+        if yc.shape != r.shape[:2] or m.shape != yc.shape:
+            raise ValueError(f"y_centred {yc.shape} and mask {m.shape} must be (W,N) with points {r.shape}")
         packed = np.concatenate([yc[..., None], m[..., None], r, u], axis=2).astype(np.float32)
         return wp.array(packed, dtype=float, device=self.device)
 

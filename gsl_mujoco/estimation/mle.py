@@ -21,10 +21,16 @@ from ..config.estimation import ForwardConfig, MLEConfig
 from .forward import ForwardModel, check_bounds, source_bounds
 from .fractional import FractionalWindFilter
 
-__all__ = ["projected_correlation", "ScoreMemo", "MLE"]
+__all__ = ["centred", "projected_correlation", "ScoreMemo", "MLE"]
 
 _STENCIL = np.stack(np.meshgrid(*([np.array([-1.0, 0.0, 1.0])] * 3), indexing="ij"), -1).reshape(-1, 3)
 _CENTRE = 13                                                    # index of (0, 0, 0) in _STENCIL
+
+
+def centred(Y: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Y (W,N) minus its mean over the samples with weight m = 1 (m (W,N) of 0/1 floats), 0 where
+    m = 0: the centred observations of Eq. (proj_mle)."""
+    return (Y - (Y * m).sum(axis=1, keepdims=True) / np.maximum(m.sum(axis=1), 1.0)[:, None]) * m
 
 
 def projected_correlation(Y, A, eps_mle: float, mask=None, nonnegative: bool = False) -> np.ndarray:
@@ -43,7 +49,7 @@ def projected_correlation(Y, A, eps_mle: float, mask=None, nonnegative: bool = F
     m = np.ones(Y.shape) if mask is None else np.asarray(mask, dtype=bool).astype(float)
     n = m.sum(axis=1)                                                  # (W,)
     safe_n = np.maximum(n, 1.0)
-    yc = (Y - (Y * m).sum(axis=1, keepdims=True) / safe_n[:, None]) * m
+    yc = centred(Y, m)
     # batched products in A's precision (float32 for the cached coarse grid), sums back in float64
     dt = A.dtype if A.dtype in (np.float32, np.float64) else np.float64
     A = A.astype(dt, copy=False)
@@ -203,7 +209,7 @@ class MLE:
         sel = slice(None) if idx.size == self.nworld else idx          # no copy when all worlds search
         Y, R, U = self._y[sel], self._r[sel], self._u[sel]
         if self._on_device:
-            window = self.forward.upload_window(Y, mask, R, U)               # once per search
+            window = self.forward.upload_window(centred(Y, mask.astype(float)), mask, R, U)   # once per search
             score = self.forward.cached_correlation(self._a_coarse, idx, window, cfg.eps_mle, cfg.nonnegative)
         else:
             score = projected_correlation(Y, self._a_coarse[sel], cfg.eps_mle, mask, cfg.nonnegative)
