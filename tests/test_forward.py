@@ -9,7 +9,8 @@ from gsl_mujoco.config import ConfigError, ForwardConfig, PlumeConfig
 import warp as wp
 
 from gsl_mujoco.estimation import forward_kernels
-from gsl_mujoco.estimation.forward import ForwardModel, erf, source_bounds
+from gsl_mujoco.estimation import forward
+from gsl_mujoco.estimation.forward import ForwardModel, erf, pair_blocks, source_bounds
 
 BACKENDS = ("numpy", "warp")
 
@@ -157,6 +158,31 @@ def test_shapes_and_per_point_wind_agree(backend):
     np.testing.assert_array_equal(model.at(pts, wind, hyp[:, 1]), a[:, 1])
     with pytest.raises(ValueError):
         model.predict(pts, wind[:, :2], hyp)
+
+
+@pytest.mark.parametrize("shape, block", [((5, 3, 4), 30), ((3, 40, 7), 50), ((2, 9, 200), 64), ((4, 1, 1), 1)])
+def test_pair_blocks_cover_every_pair_once(shape, block):
+    hits = np.zeros(shape, int)
+    for w, h in pair_blocks(*shape, block=block):
+        hits[w, h] += 1
+        assert hits[w, h].size <= max(block, shape[2])              # a block exceeds `block` only by < one row
+    np.testing.assert_array_equal(hits, 1)
+
+
+def test_the_numpy_model_by_blocks_gives_the_same_numbers(monkeypatch):
+    """The numpy model runs by blocks of pairs that stay in cache; elementwise, so any blocking gives
+    the very same numbers as one block."""
+    rng = np.random.default_rng(2)
+    pts = rng.uniform([0, 0, 0], [256, 128, 40], (3, 50, 3))
+    hyp = rng.uniform([0, 0, 0], [256, 128, 12], (3, 30, 3))
+    wind = rng.normal([1.5, 0.3, 0.0], 0.8, (3, 50, 3))
+    model = ForwardModel(PlumeConfig())
+    monkeypatch.setattr(forward, "PAIR_BLOCK", 10 ** 9)
+    whole = model.predict(pts, wind, hyp)
+    for block in (7, 500, 50 * 30 + 1):
+        monkeypatch.setattr(forward, "PAIR_BLOCK", block)
+        np.testing.assert_array_equal(model.predict(pts, wind, hyp), whole)
+    assert whole.dtype == np.float64 and whole.max() > 1e-4
 
 
 def test_source_bounds():

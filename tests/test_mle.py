@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from gsl_mujoco.config import ConfigError, ForwardConfig, MLEConfig, PlumeConfig, SensorConfig
+from gsl_mujoco.estimation import forward
 from gsl_mujoco.estimation.forward import ForwardModel
 from gsl_mujoco.estimation.mle import MLE, ScoreMemo, centred, projected_correlation
 
@@ -157,6 +158,19 @@ def test_recovers_source_noise_free_within_one_fine_cell(backend):
     err = np.abs(theta - src)
     print("noise-free |error| per axis [m]:", np.round(err, 2).tolist(), "fine cell:", mle.fine_spacing)
     assert np.all(err <= mle.fine_spacing + 1e-9)
+
+
+def test_search_by_blocks_of_worlds_gives_the_same_estimates(monkeypatch):
+    """The numpy search scores blocks of whole worlds (cache-sized); the estimates are the very same
+    as with all worlds in one block."""
+    src, wind, path = survey(6, seed=3)
+    estimates = []
+    for block in (10 ** 9, 2048):                                    # one world a block, runs of hypotheses
+        monkeypatch.setattr(forward, "PAIR_BLOCK", block)
+        mle = MLE(MLEConfig(alpha=0.0, window=len(path)), PLUME, nworld=6)
+        estimates.append(run_survey(mle, src, wind, path, 3e-4, np.random.default_rng(4))[0])
+    np.testing.assert_array_equal(estimates[0], estimates[1])
+    assert np.median(np.linalg.norm(estimates[0] - src, axis=1)) < 5.0
 
 
 def test_recovers_source_with_sensor_noise(capsys):

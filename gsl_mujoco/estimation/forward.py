@@ -59,6 +59,33 @@ def erf(x: np.ndarray) -> np.ndarray:
     return np.copysign(1.0 - poly * np.exp(-ax * ax), x)
 
 
+# (hypothesis, point) pairs per block of the numpy model: its ~40 float32 temporaries then stay in a
+# core's L2 cache (measured on the 2-core CPU: (40, 81, 200) pairs in 61 ms by blocks vs 118 ms whole;
+# elementwise, so the numbers are the same).
+PAIR_BLOCK = 1 << 15
+
+
+def world_blocks(W: int, per_world: int, block: int | None = None) -> list:
+    """Slices of the W worlds, each of ~`block` (default PAIR_BLOCK) elements at `per_world`
+    elements a world, at least one world each."""
+    step = max((block or PAIR_BLOCK) // max(per_world, 1), 1)
+    return [slice(w0, w0 + step) for w0 in range(0, W, step)]
+
+
+def pair_blocks(W: int, H: int, N: int, block: int | None = None):
+    """(world slice, hypothesis slice) blocks covering a (W,H,N) array once, ~`block` (default
+    PAIR_BLOCK) elements each: whole worlds where one world holds fewer, else runs of hypotheses of
+    one world."""
+    block = block or PAIR_BLOCK
+    if H * N <= block:
+        for w in world_blocks(W, H * N, block):
+            yield w, slice(None)
+    else:
+        for w0 in range(W):
+            for h in world_blocks(H, N, block):
+                yield slice(w0, w0 + 1), h
+
+
 def source_bounds(plume_cfg: PlumeConfig, z_max: float = SOURCE_Z_MAX) -> tuple:
     """The parameter space P: ((0, L_x), (0, L_y), (0, z_max)) [m]."""
     lx, ly, _ = plume_cfg.domain
@@ -109,10 +136,10 @@ class ForwardModel:
                       outputs=[out], device=self.device)
             return out.numpy().astype(np.float64)
         u = self._floor_speed(np.asarray(u)[:, None])                 # (W,1,N,3)
-        d = [r[:, None, :, i] - th[:, :, None, i] for i in range(3)]  # r - theta, each (W,H,N)
-        zsum = r[:, None, :, 2] + th[:, :, None, 2]                   # r_z + theta_z, for the image
-        with np.errstate(over="ignore", invalid="ignore"):            # absurd winds give inf/NaN, not noise
-            return self._plume(d, zsum, u).astype(np.float64)
+        out = np.empty((th.shape[0], th.shape[1], r.shape[1]))
+        for w, h in pair_blocks(*out.shape):
+            out[w, h] = self._pairs(r[w], u[w], th[w, h])
+        return out
 
     def at(self, points, wind, theta) -> np.ndarray:
         """points (W,P,3), wind (W,3), theta (W,3) -> C (W,P) [kg/m^3] for one hypothesis per world."""
@@ -212,6 +239,14 @@ class ForwardModel:
         return wp.array(np.ascontiguousarray(x, dtype=np.float32), dtype=wp.vec3, device=self.device)
 
     # --- the model ---
+    def _pairs(self, r, u, th) -> np.ndarray:
+        """C for points r (W,N,3), floored winds u (W,1,N,3), hypotheses th (W,H,3) -> (W,H,N) float32."""
+        point = lambda x, i: np.ascontiguousarray(x[..., i])[:, None, :]          # (W,1,N), unit stride
+        d = [point(r, i) - th[:, :, None, i] for i in range(3)]       # r - theta, each (W,H,N)
+        zsum = point(r, 2) + th[:, :, None, 2]                        # r_z + theta_z, for the image
+        with np.errstate(over="ignore", invalid="ignore"):            # absurd winds give inf/NaN, not noise
+            return self._plume(d, zsum, [np.ascontiguousarray(u[..., i]) for i in range(3)])
+
     def _floor_speed(self, u: np.ndarray) -> np.ndarray:
         """Raise |u| to min_wind_speed, keeping the direction (+x for an exact zero)."""
         speed = np.sqrt(np.sum(u.astype(np.float64) ** 2, axis=-1, keepdims=True)).astype(np.float32)
@@ -224,11 +259,14 @@ class ForwardModel:
     def _plume(self, d, zsum, u) -> np.ndarray:
         """Mean concentration, Eq. (puff_conc_final) integrated over release times (module docstring).
 
-        d: (dx, dy, dz) = r - theta, zsum = r_z + theta_z, u: wind (...,3); all broadcast together.
+        d: (dx, dy, dz) = r - theta, zsum = r_z + theta_z, u: wind (ux, uy, uz); all broadcast together.
+        Terms of the wind alone are formed once per point, terms shared by the real puff and its
+        image once per pair (the same operations as term by term, so the same numbers).
         """
-        ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+        ux, uy, uz = u
         dx, dy, dz = d
-        a0 = np.clip((dx * ux + dy * uy + dz * uz) / (ux * ux + uy * uy + uz * uz), 0.0, self.max_age)
+        uxx, uyy = ux * ux, uy * uy
+        a0 = np.clip((dx * ux + dy * uy + dz * uz) / (uxx + uyy + uz * uz), 0.0, self.max_age)
         vx = self.var0 + self.var_rate[0] * a0                        # sigma^2 per axis at age a0
         vy = self.var0 + self.var_rate[1] * a0
         vz = self.var0 + self.var_rate[2] * a0
@@ -239,20 +277,23 @@ class ForwardModel:
         ex, ey = dx - ux * a0, dy - uy * a0
         bb = ex * ex / vx + ey * ey / vy
         bv = ex * ux / vx + ey * uy / vy
-        vv = ux * ux / vx + uy * uy / vy + wz * wz / vz
-        ez = dz - uz * a0 - rise                                      # real puff, centre rising at +wz
-        ei = zsum + uz * a0 + rise                                    # image puff at -z, moving at -wz
-        real = self._age_integral(bb + ez * ez / vz, bv + ez * wz / vz, vv, a0)
-        image = self._age_integral(bb + ei * ei / vz, bv - ei * wz / vz, vv, a0)
+        vv = np.maximum(uxx / vx + uyy / vy + wz * wz / vz, 1e-12)
+        uz_a0 = uz * a0
+        ez = dz - uz_a0 - rise                                        # real puff, centre rising at +wz
+        ei = zsum + uz_a0 + rise                                      # image puff at -z, moving at -wz
+        width = np.sqrt(2.0 / vv)                                     # sqrt(2) * std of the Gaussian in s
+        ages = (-a0, self.max_age - a0)                               # s = a - a0 at the ages 0 and A
+        real = self._age_integral(bb + ez * ez / vz, bv + ez * wz / vz, vv, width, ages)
+        image = self._age_integral(bb + ei * ei / vz, bv - ei * wz / vz, vv, width, ages)
         norm = self.q / ((2.0 * math.pi) ** 1.5) / np.sqrt(vx * vy * vz)
         return norm * (real + image)
 
-    def _age_integral(self, bb, bv, vv, a0):
-        """int_0^A exp(-E) da, E = (bb - 2 bv s + vv s^2) / 2, s = a - a0: an exact Gaussian in s."""
-        vv = np.maximum(vv, 1e-12)
+    @staticmethod
+    def _age_integral(bb, bv, vv, width, ages):
+        """int_0^A exp(-E) da, E = (bb - 2 bv s + vv s^2) / 2, s = a - a0: an exact Gaussian in s of
+        width sqrt(2 / vv), between ages = (s at a = 0, s at a = A)."""
         s_star = bv / vv                                              # closest approach, relative to a0
         e_min = 0.5 * np.maximum(bb - bv * s_star, 0.0)
-        width = np.sqrt(2.0 / vv)                                     # sqrt(2) * std of the Gaussian in s
-        lo = (-a0 - s_star) / width
-        hi = (self.max_age - a0 - s_star) / width
+        lo = (ages[0] - s_star) / width
+        hi = (ages[1] - s_star) / width
         return np.exp(-e_min) * (0.5 * math.sqrt(math.pi)) * width * (erf(hi) - erf(lo))

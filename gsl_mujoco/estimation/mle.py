@@ -18,10 +18,10 @@ import numpy as np
 from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, MLEConfig
-from .forward import ForwardModel, check_bounds, source_bounds
+from .forward import ForwardModel, check_bounds, source_bounds, world_blocks
 from .fractional import FractionalWindFilter
 
-__all__ = ["centred", "projected_correlation", "ScoreMemo", "MLE"]
+__all__ = ["centred", "projected_correlation", "by_worlds", "ScoreMemo", "MLE"]
 
 _STENCIL = np.stack(np.meshgrid(*([np.array([-1.0, 0.0, 1.0])] * 3), indexing="ij"), -1).reshape(-1, 3)
 _CENTRE = 13                                                    # index of (0, 0, 0) in _STENCIL
@@ -61,6 +61,13 @@ def projected_correlation(Y, A, eps_mle: float, mask=None, nonnegative: bool = F
     if nonnegative:
         score = np.where(num > 0.0, score, 0.0)
     return np.where(n[:, None] > 0, score, 0.0)
+
+
+def by_worlds(n: int, per_world: int, score) -> np.ndarray:
+    """score(b) for blocks b of the n worlds (forward.world_blocks), stacked: the predictions and
+    products of a block stay in cache. Whole worlds only: numpy's matmul gives other low bits for
+    another number of rows, not for another number of worlds."""
+    return np.concatenate([score(b) for b in world_blocks(n, per_world)])
 
 
 class ScoreMemo:
@@ -211,8 +218,9 @@ class MLE:
         if self._on_device:
             window = self.forward.upload_window(centred(Y, mask.astype(float)), mask, R, U)   # once per search
             score = self.forward.cached_correlation(self._a_coarse, idx, window, cfg.eps_mle, cfg.nonnegative)
-        else:
-            score = projected_correlation(Y, self._a_coarse[sel], cfg.eps_mle, mask, cfg.nonnegative)
+        else:                                     # by blocks of worlds that stay in cache: same numbers
+            score = by_worlds(len(idx), self._a_coarse[0].size, lambda b: projected_correlation(
+                Y[b], self._a_coarse[idx[b]], cfg.eps_mle, mask[b], cfg.nonnegative))
         k = min(cfg.refine_top, score.shape[1])
         top = np.argsort(-score, axis=1)[:, :k]
         centres = self.coarse_grid[top]                                    # (n,k,3)
@@ -223,8 +231,9 @@ class MLE:
             evaluate = ScoreMemo(lambda cand, todo: self.forward.correlation(window, cand, cfg.eps_mle,
                                                                              cfg.nonnegative, todo))
         else:
-            evaluate = lambda cand: projected_correlation(Y, self.forward.predict(R, U, cand), cfg.eps_mle,
-                                                          mask, cfg.nonnegative)
+            evaluate = lambda cand: by_worlds(len(idx), cand.shape[1] * cfg.window, lambda b: (
+                projected_correlation(Y[b], self.forward.predict(R[b], U[b], cand[b]), cfg.eps_mle, mask[b],
+                                      cfg.nonnegative)))
         for _ in range(cfg.refine_levels):
             spacing = spacing / 2.0
             cand = np.clip(centres[:, :, None, :] + _STENCIL * spacing, lo, hi).reshape(len(idx), -1, 3)

@@ -125,10 +125,11 @@ class ParticleFilter:
         self.resampled[idx] = False
         self._order_stale[idx] = True
 
-    def log_likelihood(self, y, r, wind) -> np.ndarray:
-        """ln p(y | theta_i) (W,Np): Eq. (pf_update)'s Gaussian on y - b - C(r; theta_i) with
-        sigma^2 = sigma_e^2 + model_error_abs^2 + (model_error_rel C)^2 (per particle)."""
-        c = self.forward.predict(r[:, None, :], wind, self.particles)[:, :, 0]          # (W,Np)
+    def log_likelihood(self, y, r, wind, worlds) -> np.ndarray:
+        """ln p(y | theta_i) (n,Np) of the worlds (n,): Eq. (pf_update)'s Gaussian on y - b - C(r; theta_i)
+        with sigma^2 = sigma_e^2 + model_error_abs^2 + (model_error_rel C)^2 (per particle)."""
+        y, r, wind = y[worlds], r[worlds], wind[worlds]
+        c = self.forward.predict(r[:, None, :], wind, self.particles[worlds])[:, :, 0]  # (n,Np)
         s = self.sensor_cfg
         var = s.noise_std ** 2 + self.cfg.model_error_abs ** 2 + (self.cfg.model_error_rel * c) ** 2
         var = np.maximum(var, 1e-30)
@@ -152,7 +153,7 @@ class ParticleFilter:
         idx = np.flatnonzero(mask & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(wind), axis=1))
         if idx.size == 0:
             return
-        ll = self.log_likelihood(y, r, wind)[idx]
+        ll = self.log_likelihood(y, r, wind, idx)
         with np.errstate(divide="ignore"):
             logw = self.cfg.forgetting * np.log(self.weights[idx]) + ll
         top = np.max(logw, axis=1, keepdims=True)
