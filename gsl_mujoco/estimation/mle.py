@@ -70,6 +70,15 @@ def by_worlds(n: int, per_world: int, score) -> np.ndarray:
     return np.concatenate([score(b) for b in world_blocks(n, per_world)])
 
 
+def _same_position(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n,H,K) bool: a[:, h] == b[:, k] in all three coordinates, for a (n,H,3) and b (n,K,3); one
+    comparison per coordinate over (n,H,K) (a reduction over a trailing axis of 3 costs 10x more)."""
+    same = a[:, :, None, 0] == b[:, None, :, 0]
+    for d in (1, 2):
+        same &= a[:, :, None, d] == b[:, None, :, d]
+    return same
+
+
 class ScoreMemo:
     """Scores of one search's hypotheses, reused where a candidate repeats a position scored in the
     previous call or earlier in the same call: the refinement stencils of the top hypotheses overlap,
@@ -86,11 +95,11 @@ class ScoreMemo:
 
     def __call__(self, cand: np.ndarray) -> np.ndarray:
         n, H, _ = cand.shape
-        first = np.all(cand[:, :, None] == cand[:, None], axis=3).argmax(axis=2)   # first equal index
+        first = _same_position(cand, cand).argmax(axis=2)                   # first equal index
         score = np.zeros((n, H))
         hit = np.zeros((n, H), bool)
         if self.pos is not None:
-            same = np.all(cand[:, :, None] == self.pos[:, None], axis=3)          # (n,H,K)
+            same = _same_position(cand, self.pos)                           # (n,H,K)
             hit = same.any(axis=2)
             score = np.where(hit, np.take_along_axis(self.score, same.argmax(axis=2), axis=1), 0.0)
         todo = ~hit & (first == np.arange(H))
