@@ -1,5 +1,8 @@
-"""The benchmarks' block timer charges a block with the device work it queued (sync before the clock)."""
+"""The benchmarks' block timer charges a block with the device work it queued (sync before the clock);
+the rollout benchmark's policy repeats from run to run."""
 import time
+
+import numpy as np
 
 from gsl_mujoco.timing import BlockTimer
 from gsl_mujoco.warp_util import device_sync
@@ -59,3 +62,21 @@ def test_hotspots_rank_functions_by_their_own_time_per_step():
     by_name = {r["function"]: r for r in hotspots(profile, steps=4, top=50)}
     assert by_name["busy"]["calls_per_step"] == 1.0
     assert by_name["step"]["cumulative_ms_per_step"] >= 20.0 > by_name["step"]["own_ms_per_step"]
+
+
+def test_the_benchmark_policy_repeats_and_leaves_the_torch_rng_alone():
+    """gsl bench rollout's policy (random SAC weights, for its cost) is drawn from a seed: two builds
+    act alike, so two runs fly the same steps; another seed gives another policy; the caller's torch
+    RNG stream is untouched."""
+    import torch
+
+    from gsl_mujoco.benchmarks.rollout import policy_forward
+
+    obs = np.random.default_rng(0).uniform(-1, 1, (5, 15)).astype(np.float32)
+    torch.manual_seed(123)
+    expected_next = torch.rand(3)
+    torch.manual_seed(123)
+    a, b, c = policy_forward("cpu", 5)(obs), policy_forward("cpu", 5)(obs), policy_forward("cpu", 5, seed=1)(obs)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+    assert torch.equal(torch.rand(3), expected_next)

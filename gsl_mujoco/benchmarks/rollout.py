@@ -35,14 +35,17 @@ def add_arguments(parser) -> None:
                              "worlds and each --drones-per-plume ('' skips)")
 
 
-def policy_forward(device: str, nworld: int):
-    """The SAC actor's deterministic forward pass on `device` (random weights: cost, not skill)."""
+def policy_forward(device: str, nworld: int, seed: int = 0):
+    """The SAC actor's deterministic forward pass on `device` (random weights drawn from `seed`, so
+    that runs repeat: cost, not skill)."""
     import torch
 
     from gsl_mujoco.agents.sac import Actor
     from gsl_mujoco.config import SACConfig
 
-    actor = Actor(15, 3, SACConfig()).to(device)
+    with torch.random.fork_rng(devices=[]):                  # leaves the caller's torch RNG as it was
+        torch.manual_seed(seed)
+        actor = Actor(15, 3, SACConfig()).to(device)
     torch_device = torch.device(device if device != "cuda" else "cuda:0")
 
     def act(obs):
