@@ -136,9 +136,11 @@ class ForwardModel:
                       outputs=[out], device=self.device)
             return out.numpy().astype(np.float64)
         u = self._floor_speed(np.asarray(u)[:, None])                 # (W,1,N,3)
+        axes = lambda x: [np.ascontiguousarray(x[..., i]) for i in range(3)]   # (W,1,N) each, unit stride
+        r_axes, u_axes = axes(r[:, None]), axes(u)
         out = np.empty((th.shape[0], th.shape[1], r.shape[1]))
         for w, h in pair_blocks(*out.shape):
-            out[w, h] = self._pairs(r[w], u[w], th[w, h])
+            out[w, h] = self._pairs([x[w] for x in r_axes], [x[w] for x in u_axes], th[w, h])
         return out
 
     def at(self, points, wind, theta) -> np.ndarray:
@@ -240,12 +242,12 @@ class ForwardModel:
 
     # --- the model ---
     def _pairs(self, r, u, th) -> np.ndarray:
-        """C for points r (W,N,3), floored winds u (W,1,N,3), hypotheses th (W,H,3) -> (W,H,N) float32."""
-        point = lambda x, i: np.ascontiguousarray(x[..., i])[:, None, :]          # (W,1,N), unit stride
-        d = [point(r, i) - th[:, :, None, i] for i in range(3)]       # r - theta, each (W,H,N)
-        zsum = point(r, 2) + th[:, :, None, 2]                        # r_z + theta_z, for the image
+        """C for points r = (x, y, z) and floored winds u = (ux, uy, uz), each (W,1,N), and hypotheses
+        th (W,H,3) -> (W,H,N) float32."""
+        d = [r[i] - th[:, :, None, i] for i in range(3)]              # r - theta, each (W,H,N)
+        zsum = r[2] + th[:, :, None, 2]                               # r_z + theta_z, for the image
         with np.errstate(over="ignore", invalid="ignore"):            # absurd winds give inf/NaN, not noise
-            return self._plume(d, zsum, [np.ascontiguousarray(u[..., i]) for i in range(3)])
+            return self._plume(d, zsum, u)
 
     def _floor_speed(self, u: np.ndarray) -> np.ndarray:
         """Raise |u| to min_wind_speed, keeping the direction (+x for an exact zero)."""
