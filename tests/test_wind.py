@@ -55,36 +55,44 @@ def test_projection_removes_divergence_around_obstacles():
 
 
 def test_serial_cpu_solver_equals_red_black_sweeps():
-    """The CPU path (all sweeps in one thread) does exactly the updates of the GPU path (one
-    launch per colour), and the sweeps reduce the Poisson residual."""
+    """The CPU path (all sweeps of a world in one native loop, sor_cpu.py) does exactly the updates
+    of the GPU path (one launch per colour), and the sweeps reduce the Poisson residual; from a
+    zero and from a warm pressure, with obstacles that cut the rows the vector loop runs over."""
     import warp as wp
 
     from gsl_mujoco.plume import wind_kernels as K
+    from gsl_mujoco.plume.sor_cpu import sor_solve_planes
 
-    wf = make(nworld=2)
-    wf.reset([1, 2], np.repeat(SPHERES, 2, axis=0), [2, 1])
-    wf.step()
-    wf.pressure.zero_()
-    start = wf.pressure_residual()
-    args = [wf.pressure, wf._rhs, wf._wxy, wf._wz, wf.cfg.sor_omega]
-    wp.launch(K.sor_solve_serial, dim=2, inputs=args + [7])
-    serial = wf.pressure.numpy().copy()
-    assert np.all(wf.pressure_residual() < 0.5 * start)
-    wf.pressure.zero_()
-    for _ in range(7):
-        for colour in (0, 1):
-            wp.launch(K.sor_sweep, dim=wf._sor_dim, inputs=args + [colour])
-    assert np.array_equal(serial, wf.pressure.numpy())
+    cpu, gpu = (WindField(PlumeConfig(grid=(15, 11, 9)), nworld=2, layout=layout) for layout in ("cpu", "gpu"))
+    spheres = np.array([[[40.0, 60.0, 30.0, 25.0], [200.0, 20.0, 10.0, 18.0]]])
+    for wf in (cpu, gpu):
+        wf.reset([1, 2], np.repeat(spheres, 2, axis=0), [2, 1])
+        wf.step()
+    assert np.array_equal(cpu._rhs.numpy(), gpu._rhs.numpy())
+    warm = cpu.pressure.numpy()
+    assert np.abs(warm).max() > 0
+    for start in (np.zeros_like(warm), warm):
+        cpu.pressure.assign(start)
+        gpu.pressure.assign(start)
+        before = cpu.pressure_residual()
+        wp.launch(sor_solve_planes, dim=2, inputs=[cpu.pressure, cpu._rhs, cpu._mask, cpu._inv_diag,
+                                                   cpu._jk_parity, cpu._sor_scratch, cpu._inv_h2, cpu.cfg.sor_omega, 7])
+        for _ in range(7):
+            for colour in (0, 1):
+                wp.launch(K.sor_sweep, dim=gpu._sor_dim,
+                          inputs=[gpu.pressure, gpu._rhs, gpu._wxy, gpu._wz, gpu.cfg.sor_omega, colour])
+        assert np.array_equal(cpu.pressure.numpy(), gpu.pressure.numpy())
+        assert np.all(cpu.pressure_residual() < before)
+    with pytest.raises(ConfigError, match="layout = 'cpu-ish' is not one of"):
+        WindField(PlumeConfig(grid=GRID), layout="cpu-ish")
 
 
 def test_gpu_launch_layout_gives_the_cpu_result():
     """The GPU layout (one cell per thread, one launch per SOR colour), run on the CPU, gives
-    bit-identical fields to the CPU layout (columns per thread, serial SOR)."""
+    bit-identical fields to the CPU layout (columns per thread, native serial SOR)."""
     fields = []
-    for gpu_layout in (False, True):
-        wf = make(nworld=2, viscosity=5.0)
-        if gpu_layout:
-            wf._per, wf._dim, wf._serial_sor = 1, wf.shape, False
+    for layout in ("cpu", "gpu"):
+        wf = WindField(PlumeConfig(grid=GRID, viscosity=5.0), nworld=2, layout=layout)
         wf.reset([3, 4], np.repeat(SPHERES, 2, axis=0), [2, 2])
         for _ in range(3):
             wf.step()

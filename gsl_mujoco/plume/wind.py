@@ -36,6 +36,7 @@ from ..config import ConfigError, PlumeConfig, check_obstacles
 from ..config._validate import check_range
 from ..warp_util import resolve_device
 from . import wind_kernels as K
+from .sor_cpu import jk_parity, sor_solve_planes
 
 # Projections applied by reset() to the forced initial field, each cfg.sor_iterations sweeps
 # warm-started from the last (ours: on 64x32x32 with 3 spheres, 4 cut the flux divergence 87x,
@@ -52,10 +53,12 @@ class WindField:
     solid (int32, 1 inside obstacles), obstacles (vec4 (nworld, max_obstacles)), obstacle_counts
     (int32 (nworld,)), h (vec3 cell size [m]), nworld, cfg, device. With profile=True, step() fills
     last_timings with ms per phase {"advection" (incl. viscosity), "forcing" (incl. the OU update),
-    "projection", "total"}, synchronising the device between phases.
+    "projection", "total"}, synchronising the device between phases. layout: the launch layout,
+    "cpu" or "gpu" (default: the device's); the two give the same numbers.
     """
 
-    def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False):
+    def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
+                 layout: str | None = None):
         if not isinstance(cfg, PlumeConfig):
             raise ConfigError(f"cfg = {cfg!r} must be a PlumeConfig")
         if isinstance(nworld, bool) or int(nworld) != nworld or nworld < 1:
@@ -80,8 +83,6 @@ class WindField:
         self._rhs = wp.zeros(self.shape, dtype=float, device=dev)
         self.solid = wp.zeros(self.shape, dtype=wp.int32, device=dev)
         self._mask = wp.zeros(self.shape, dtype=wp.int32, device=dev)   # face kinds, wind_kernels doc
-        self._wxy = wp.zeros(self.shape, dtype=wp.vec4, device=dev)     # SOR weights
-        self._wz = wp.zeros(self.shape, dtype=wp.vec4, device=dev)
         self.obstacles = wp.zeros((W, cfg.max_obstacles), dtype=wp.vec4, device=dev)
         self.obstacle_counts = wp.zeros(W, dtype=wp.int32, device=dev)
         self._seeds = wp.zeros(W, dtype=wp.int32, device=dev)
@@ -90,12 +91,25 @@ class WindField:
         self._mean = wp.zeros(W, dtype=wp.vec3, device=dev)
         self._res_sum = wp.zeros(W, dtype=float, device=dev)
         self._res_cells = wp.zeros(W, dtype=float, device=dev)
-        # cells per thread along z: a whole column on the CPU (amortises per-thread cost), one on a GPU
-        cpu = self.device == "cpu"
-        self._per = nz if cpu else 1
-        self._serial_sor = cpu                        # whole SOR solve in one thread per world
+        # launch layout:
+        # "cpu": a whole column along z per thread (amortises per-thread cost) and all SOR sweeps of
+        # a world in one thread (sor_cpu.py); "gpu": one cell per thread, one launch per SOR colour
+        layout = layout or ("cpu" if self.device == "cpu" else "gpu")
+        if layout not in ("cpu", "gpu"):
+            raise ConfigError(f"layout = {layout!r} is not one of ['cpu', 'gpu']")
+        if layout == "cpu" and self.device != "cpu":
+            raise ConfigError(f"layout = 'cpu' runs on device 'cpu' only (device = {self.device!r})")
+        self._serial_sor = layout == "cpu"
+        self._per = nz if self._serial_sor else 1
         self._dim = (W, nx, ny, nz // self._per)
-        self._sor_dim = (W, nx, ny, (nz + 1) // 2)    # GPU: one thread per cell of one colour
+        if self._serial_sor:
+            self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
+            self._jk_parity = jk_parity(ny, nz, dev)
+            self._sor_scratch = wp.zeros((W, ny * nz), dtype=float, device=dev)
+        else:
+            self._wxy = wp.zeros(self.shape, dtype=wp.vec4, device=dev)     # SOR weights
+            self._wz = wp.zeros(self.shape, dtype=wp.vec4, device=dev)
+            self._sor_dim = (W, nx, ny, (nz + 1) // 2)                      # one thread per cell of one colour
         # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
         z = (np.arange(nz) + 0.5) * dz
         k = np.arange(nz)
@@ -154,8 +168,12 @@ class WindField:
         wp.launch(K.mark_solid, dim=self.shape, inputs=[self.obstacles, self.obstacle_counts, self.h],
                   outputs=[self.solid], device=self.device)
         wp.launch(K.mark_faces, dim=self.shape, inputs=[self.solid], outputs=[self._mask], device=self.device)
-        wp.launch(K.sor_weights, dim=self.shape, inputs=[self._mask, self._inv_h2],
-                  outputs=[self._wxy, self._wz], device=self.device)
+        if self._serial_sor:
+            wp.launch(K.sor_inverse_diagonal, dim=self.shape, inputs=[self._mask, self._inv_h2],
+                      outputs=[self._inv_diag], device=self.device)
+        else:
+            wp.launch(K.sor_weights, dim=self.shape, inputs=[self._mask, self._inv_h2],
+                      outputs=[self._wxy, self._wz], device=self.device)
         self.velocity.zero_()
         self.pressure.zero_()
         self._force(self.velocity, 1.0, self._no_drag)    # u = forced power-law profile, 0 in obstacles
@@ -244,8 +262,9 @@ class WindField:
         wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
                   outputs=[self._rhs], device=self.device)
         if self._serial_sor:                          # Warp runs CPU threads serially anyway
-            wp.launch(K.sor_solve_serial, dim=self.nworld, inputs=[self.pressure, self._rhs, self._wxy, self._wz,
-                                                                   cfg.sor_omega, cfg.sor_iterations],
+            wp.launch(sor_solve_planes, dim=self.nworld,
+                      inputs=[self.pressure, self._rhs, self._mask, self._inv_diag, self._jk_parity,
+                              self._sor_scratch, self._inv_h2, cfg.sor_omega, cfg.sor_iterations],
                       device=self.device)
         else:
             for _ in range(cfg.sor_iterations):

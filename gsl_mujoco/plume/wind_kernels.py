@@ -24,8 +24,9 @@ closed also has mask 0: it has no flux, no divergence and is never updated.
 The pointwise step kernels take `per_thread`: each thread handles that many consecutive cells
 along z (launch dim (nworld, nx, ny, nz / per_thread)): a whole column on the CPU, where Warp runs
 threads serially and per-thread cost dominates simple kernels, one cell on a GPU. For the same
-reason the CPU runs all SOR sweeps of a world in one thread (sor_solve_serial), a GPU one colour
-per launch (sor_sweep); both do the same updates in the same order.
+reason the CPU runs all SOR sweeps of a world in one thread (sor_cpu.sor_solve_planes, native
+vectorised loops), a GPU one colour per launch (sor_sweep); both do the same updates in the same
+order, with the same arithmetic.
 """
 from __future__ import annotations
 
@@ -258,18 +259,30 @@ def divergence(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.int32), i
         div[w, i, j, k] = wp.where(m == 0, 0.0, divergence_at(u, m, w, i, j, k, inv_h))
 
 
+@wp.func
+def inverse_diagonal(m: int, inv_h2: wp.vec3) -> float:
+    """1 / diagonal(m), 0 where the mask is 0 (cells the SOR never updates)."""
+    return wp.where(m == 0, 0.0, 1.0 / diagonal(m, inv_h2))
+
+
 @wp.kernel
 def sor_weights(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, wxy: wp.array4d(dtype=wp.vec4),
                 wz: wp.array4d(dtype=wp.vec4)):
-    """Per-cell SOR weights (saves decoding the mask in every sweep): wxy = FLUID weights 1/h^2 of
-    the (-x, +x, -y, +y) neighbours, wz = (-z, +z, 1/diag, 0); all 0 where the mask is 0."""
+    """Per-cell SOR weights of the GPU path (saves decoding the mask in every sweep): wxy = FLUID
+    weights 1/h^2 of the (-x, +x, -y, +y) neighbours, wz = (-z, +z, 1/diag, 0); all 0 where the mask is 0."""
     w, i, j, k = wp.tid()
     m = mask[w, i, j, k]
     fm = wp.cw_mul(fluid_minus(m), inv_h2)
     fp = wp.cw_mul(fluid_plus(m), inv_h2)
-    inv_diag = wp.where(m == 0, 0.0, 1.0 / diagonal(m, inv_h2))
     wxy[w, i, j, k] = wp.vec4(fm[0], fp[0], fm[1], fp[1])
-    wz[w, i, j, k] = wp.vec4(fm[2], fp[2], inv_diag, 0.0)
+    wz[w, i, j, k] = wp.vec4(fm[2], fp[2], inverse_diagonal(m, inv_h2), 0.0)
+
+
+@wp.kernel
+def sor_inverse_diagonal(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, inv_diag: wp.array4d(dtype=float)):
+    """1 / diag per cell for the CPU path (sor_cpu.py decodes the neighbour weights from the mask)."""
+    w, i, j, k = wp.tid()
+    inv_diag[w, i, j, k] = inverse_diagonal(mask[w, i, j, k], inv_h2)
 
 
 @wp.func
@@ -290,36 +303,14 @@ def sor_update(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.a
 @wp.kernel
 def sor_sweep(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
               wz: wp.array4d(dtype=wp.vec4), omega: float, colour: int):
-    """One colour of a red-black SOR sweep (GPU path): launched over (nworld, nx, ny, ceil(nz / 2)),
-    thread kk updates the cell k = 2 kk + ((i + j + colour) & 1), of colour (i + j + k) % 2."""
+    """One colour of a red-black SOR sweep (GPU path; sor_cpu.py makes the same updates on the CPU):
+    launched over (nworld, nx, ny, ceil(nz / 2)), thread kk updates the cell
+    k = 2 kk + ((i + j + colour) & 1), of colour (i + j + k) % 2."""
     w, i, j, kk = wp.tid()
     k = 2 * kk + ((i + j + colour) & 1)
     if k < p.shape[3]:
         sor_update(p, b, wxy, wz, omega, w, i, j, k, wp.max(i - 1, 0), wp.min(i + 1, p.shape[1] - 1),
                    wp.max(j - 1, 0), wp.min(j + 1, p.shape[2] - 1))
-
-
-@wp.kernel
-def sor_solve_serial(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
-                     wz: wp.array4d(dtype=wp.vec4), omega: float, iterations: int):
-    """All red-black SOR sweeps of one world in one thread (CPU path, launched over nworld): the
-    same updates in the same colour order as sor_sweep, without 2 launches per iteration."""
-    w = wp.tid()
-    nx = p.shape[1]
-    ny = p.shape[2]
-    nz = p.shape[3]
-    for it in range(iterations):
-        for colour in range(2):
-            for i in range(nx):
-                im = wp.max(i - 1, 0)
-                ip = wp.min(i + 1, nx - 1)
-                for j in range(ny):
-                    jm = wp.max(j - 1, 0)
-                    jp = wp.min(j + 1, ny - 1)
-                    k = (i + j + colour) & 1
-                    while k < nz:
-                        sor_update(p, b, wxy, wz, omega, w, i, j, k, im, ip, jm, jp)
-                        k += 2
 
 
 @wp.kernel
