@@ -190,3 +190,25 @@ def test_worker_processes_start_single_threaded_and_the_parent_keeps_its_environ
         child = pool.map(_thread_setting, [0])[0]
     assert child == ("1", "3")
     assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["MKL_NUM_THREADS"] == "3"
+
+
+def test_a_worker_takes_its_next_command_while_polling_and_after_it_blocks():
+    """_next_command polls the pipe for spin_s, then blocks: a command sent during the spin, one sent
+    after it, and the parent's end (EOFError) all reach the worker."""
+    import multiprocessing as mp
+    import threading
+    import time
+
+    from gsl_mujoco.envs.workers import _next_command
+
+    parent, child = mp.Pipe()
+    parent.send(("step", 1))
+    assert _next_command(child, spin_s=1.0) == ("step", 1)
+    timer = threading.Timer(0.2, parent.send, args=(("reset", None),))
+    timer.start()
+    t0 = time.perf_counter()
+    assert _next_command(child, spin_s=0.01) == ("reset", None)        # sent after the spin ended
+    assert time.perf_counter() - t0 >= 0.15
+    parent.close()
+    with pytest.raises(EOFError):
+        _next_command(child, spin_s=0.01)

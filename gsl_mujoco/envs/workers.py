@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
+import time
 
 import numpy as np
 
@@ -17,14 +18,30 @@ import numpy as np
 # threads of one worker do not compete for (or spin on) the core of another.
 ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
+# How long a worker polls its pipe for the next command before it blocks [s]. The workers step in
+# lockstep, so each waits every step for the slowest; a core that sleeps through that wait runs
+# the next step slower (measured on this project's 2-core VM, two missions of 8 plume worlds x 8
+# drones in lockstep: 172 and 197 ms per step when waiting blocked, 149 and 163 when polling, 158
+# and 174 running free). Past the spin the worker blocks, so a long pause (a learner's update) costs
+# at most this much of a core.
+SPIN_S = 0.05
 
-def _serve(conn, kwargs: dict, seeds) -> None:
+
+def _next_command(conn, spin_s: float):
+    """The next (cmd, arg) from the parent: polled for spin_s seconds, then waited for."""
+    deadline = time.perf_counter() + spin_s
+    while not conn.poll() and time.perf_counter() < deadline:
+        pass
+    return conn.recv()
+
+
+def _serve(conn, kwargs: dict, seeds, spin_s: float = SPIN_S) -> None:
     from ..mission import Mission
 
     mission = Mission(seeds=seeds, **kwargs)
     while True:
         try:
-            cmd, arg = conn.recv()
+            cmd, arg = _next_command(conn, spin_s)
         except EOFError:          # the parent is gone: nothing more to do
             return
         if cmd == "reset":
