@@ -16,8 +16,9 @@ that vectorise:
   a core's L2 cache.
 
 The first and last rows of a plane (y = 0 and y = ny - 1), whose -y or +y neighbour is clamped, take
-a scalar loop. Measured on this project's 2-core CPU, one world's 25 sweeps at 64x32x32: 2.8 ms
-against 6.4 ms for the same sweeps in Warp's kernel language (bench `gsl bench plume`).
+a scalar loop. Measured on this project's 2-core CPU at 64x32x32: one world's 25 sweeps take
+2.3-2.8 ms against 6.2-6.4 ms in Warp's kernel language (the two interleaved); the projection phase
+of `gsl bench plume` 3.5 against 7.6 ms.
 """
 from __future__ import annotations
 
