@@ -55,13 +55,13 @@ def test_projection_removes_divergence_around_obstacles():
 
 
 def test_serial_cpu_solver_equals_red_black_sweeps():
-    """The CPU path (all sweeps of a world in one native loop, sor_cpu.py) does exactly the updates
+    """The CPU path (all sweeps of a world in one native loop, projection_cpu.py) does exactly the updates
     of the GPU path (one launch per colour), and the sweeps reduce the Poisson residual; from a
     zero and from a warm pressure, with obstacles that cut the rows the vector loop runs over."""
     import warp as wp
 
     from gsl_mujoco.plume import wind_kernels as K
-    from gsl_mujoco.plume.sor_cpu import sor_solve_planes
+    from gsl_mujoco.plume.projection_cpu import sor_solve_planes
 
     cpu, gpu = (WindField(PlumeConfig(grid=(15, 11, 9)), nworld=2, layout=layout) for layout in ("cpu", "gpu"))
     spheres = np.array([[[40.0, 60.0, 30.0, 25.0], [200.0, 20.0, 10.0, 18.0]]])
@@ -89,7 +89,7 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
 
 def test_gpu_launch_layout_gives_the_cpu_result():
     """The GPU layout (one cell per thread, one launch per SOR colour), run on the CPU, gives
-    bit-identical fields to the CPU layout (columns per thread, native serial SOR)."""
+    bit-identical fields to the CPU layout (columns per thread, native projection)."""
     fields = []
     for layout in ("cpu", "gpu"):
         wf = WindField(PlumeConfig(grid=GRID, viscosity=5.0), nworld=2, layout=layout)

@@ -36,7 +36,7 @@ from ..config import ConfigError, PlumeConfig, check_obstacles
 from ..config._validate import check_range
 from ..warp_util import resolve_device
 from . import wind_kernels as K
-from .sor_cpu import jk_parity, sor_solve_planes
+from . import projection_cpu as CPU
 
 # Projections applied by reset() to the forced initial field, each cfg.sor_iterations sweeps
 # warm-started from the last (ours: on 64x32x32 with 3 spheres, 4 cut the flux divergence 87x,
@@ -91,9 +91,9 @@ class WindField:
         self._mean = wp.zeros(W, dtype=wp.vec3, device=dev)
         self._res_sum = wp.zeros(W, dtype=float, device=dev)
         self._res_cells = wp.zeros(W, dtype=float, device=dev)
-        # launch layout:
-        # "cpu": a whole column along z per thread (amortises per-thread cost) and all SOR sweeps of
-        # a world in one thread (sor_cpu.py); "gpu": one cell per thread, one launch per SOR colour
+        # launch layout. "cpu": a whole column along z per thread (amortises per-thread cost) and the
+        # projection of a world in one thread, as native loops (projection_cpu.py); "gpu": one cell
+        # per thread, one launch per SOR colour
         layout = layout or ("cpu" if self.device == "cpu" else "gpu")
         if layout not in ("cpu", "gpu"):
             raise ConfigError(f"layout = {layout!r} is not one of ['cpu', 'gpu']")
@@ -104,7 +104,7 @@ class WindField:
         self._dim = (W, nx, ny, nz // self._per)
         if self._serial_sor:
             self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
-            self._jk_parity = jk_parity(ny, nz, dev)
+            self._jk_parity = CPU.jk_parity(ny, nz, dev)
             self._sor_scratch = wp.zeros((W, ny * nz), dtype=float, device=dev)
         else:
             self._wxy = wp.zeros(self.shape, dtype=wp.vec4, device=dev)     # SOR weights
@@ -257,24 +257,26 @@ class WindField:
         return cur
 
     def _project(self) -> None:
-        """Helmholtz-Hodge projection: b = D u, red-black SOR on L p = b from the last p, u -= A G p."""
-        cfg = self.cfg
-        wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
-                  outputs=[self._rhs], device=self.device)
+        """Helmholtz-Hodge projection: b = D u, red-black SOR on L p = b from the last p, u -= A G p
+        (the CPU layout runs each as one native loop per world, projection_cpu.py)."""
+        cfg, dev = self.cfg, self.device
         if self._serial_sor:                          # Warp runs CPU threads serially anyway
-            wp.launch(sor_solve_planes, dim=self.nworld,
+            wp.launch(CPU.divergence_planes, dim=self.nworld, inputs=[self.velocity, self._mask, self._inv_h],
+                      outputs=[self._rhs], device=dev)
+            wp.launch(CPU.sor_solve_planes, dim=self.nworld,
                       inputs=[self.pressure, self._rhs, self._mask, self._inv_diag, self._jk_parity,
-                              self._sor_scratch, self._inv_h2, cfg.sor_omega, cfg.sor_iterations],
-                      device=self.device)
-        else:
-            for _ in range(cfg.sor_iterations):
-                for colour in (0, 1):
-                    wp.launch(K.sor_sweep, dim=self._sor_dim,
-                              inputs=[self.pressure, self._rhs, self._wxy, self._wz, cfg.sor_omega, colour],
-                              device=self.device)
+                              self._sor_scratch, self._inv_h2, cfg.sor_omega, cfg.sor_iterations], device=dev)
+            wp.launch(CPU.subtract_gradient_planes, dim=self.nworld,
+                      inputs=[self.velocity, self.pressure, self._mask, self._inv_h], device=dev)
+            return
+        wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
+                  outputs=[self._rhs], device=dev)
+        for _ in range(cfg.sor_iterations):
+            for colour in (0, 1):
+                wp.launch(K.sor_sweep, dim=self._sor_dim,
+                          inputs=[self.pressure, self._rhs, self._wxy, self._wz, cfg.sor_omega, colour], device=dev)
         wp.launch(K.subtract_gradient, dim=self._dim,
-                  inputs=[self.velocity, self.pressure, self._mask, self._inv_h, self._per],
-                  device=self.device)
+                  inputs=[self.velocity, self.pressure, self._mask, self._inv_h, self._per], device=dev)
 
     def _tick(self) -> float:
         if self.profile:

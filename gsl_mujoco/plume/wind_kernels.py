@@ -24,9 +24,9 @@ closed also has mask 0: it has no flux, no divergence and is never updated.
 The pointwise step kernels take `per_thread`: each thread handles that many consecutive cells
 along z (launch dim (nworld, nx, ny, nz / per_thread)): a whole column on the CPU, where Warp runs
 threads serially and per-thread cost dominates simple kernels, one cell on a GPU. For the same
-reason the CPU runs all SOR sweeps of a world in one thread (sor_cpu.sor_solve_planes, native
-vectorised loops), a GPU one colour per launch (sor_sweep); both do the same updates in the same
-order, with the same arithmetic.
+reason the CPU runs the projection of a world (divergence, all SOR sweeps, gradient correction) in
+one thread as native vectorised loops (projection_cpu.py), a GPU one SOR colour per launch
+(sor_sweep); both do the same updates in the same order, with the same arithmetic.
 """
 from __future__ import annotations
 
@@ -280,7 +280,7 @@ def sor_weights(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, wxy: wp.array
 
 @wp.kernel
 def sor_inverse_diagonal(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, inv_diag: wp.array4d(dtype=float)):
-    """1 / diag per cell for the CPU path (sor_cpu.py decodes the neighbour weights from the mask)."""
+    """1 / diag per cell for the CPU path (projection_cpu.py decodes the neighbour weights from the mask)."""
     w, i, j, k = wp.tid()
     inv_diag[w, i, j, k] = inverse_diagonal(mask[w, i, j, k], inv_h2)
 
@@ -303,7 +303,7 @@ def sor_update(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.a
 @wp.kernel
 def sor_sweep(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
               wz: wp.array4d(dtype=wp.vec4), omega: float, colour: int):
-    """One colour of a red-black SOR sweep (GPU path; sor_cpu.py makes the same updates on the CPU):
+    """One colour of a red-black SOR sweep (GPU path; projection_cpu.py makes the same updates on the CPU):
     launched over (nworld, nx, ny, ceil(nz / 2)), thread kk updates the cell
     k = 2 kk + ((i + j + colour) & 1), of colour (i + j + k) % 2."""
     w, i, j, kk = wp.tid()
