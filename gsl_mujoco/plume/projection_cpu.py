@@ -35,6 +35,45 @@ const long row = nz, plane = (long)ny * nz, world = (long)nx * plane;
 #define BIT(M, D) ((float)(((M) >> (D)) & 1))
 """
 
+def _every_cell(cell: str) -> str:
+    """A loop over every cell of world w, plane by plane, calling the macro cell(C, XM, XP, YM, YP,
+    ZM, ZP) with the flat indices of the cell and of its six neighbours (clamped to the grid)."""
+    return r"""
+for (int i = 0; i < nx; ++i) {
+  const long ci = i * plane, cim = (i > 0 ? i - 1 : 0) * plane, cip = (i < nx - 1 ? i + 1 : nx - 1) * plane;
+  for (long f = row; f < plane - row; ++f)
+    CELL(ci + f, cim + f, cip + f, ci + f - row, ci + f + row, ci + f - 1, ci + f + 1)
+  for (int j = 0; j < ny; j += ny - 1) {
+    const long r = j * row, rm = (j > 0 ? j - 1 : 0) * row, rp = (j < ny - 1 ? j + 1 : ny - 1) * row;
+    for (int k = 0; k < nz; ++k)
+      CELL(ci + r + k, cim + r + k, cip + r + k, ci + rm + k, ci + rp + k, ci + r + (k > 0 ? k - 1 : 0),
+           ci + r + (k < nz - 1 ? k + 1 : nz - 1))
+  }
+}
+#undef CELL
+#undef BIT
+""".replace("CELL", cell)
+
+
+# b = D u (wind_kernels.divergence_at): per axis the FLUID face means and the OPEN faces' own values.
+_DIVERGENCE = _GRID + r"""
+const float hx = inv_h[0], hy = inv_h[1], hz = inv_h[2];
+const float* U = (const float*)u.data + 3 * w * world;
+const int* M = mask.data + w * world;
+float* D = div.data + w * world;
+#define DIV_CELL(C, XM, XP, YM, YP, ZM, ZP) { \
+  const int m = M[C]; const float* uc = U + 3 * (C); \
+  const float fpx = BIT(m, 1) * (0.5f * (uc[0] + U[3 * (XP)])) + BIT(m, 9) * uc[0]; \
+  const float fpy = BIT(m, 3) * (0.5f * (uc[1] + U[3 * (YP) + 1])) + BIT(m, 11) * uc[1]; \
+  const float fpz = BIT(m, 5) * (0.5f * (uc[2] + U[3 * (ZP) + 2])) + BIT(m, 13) * uc[2]; \
+  const float fmx = BIT(m, 0) * (0.5f * (uc[0] + U[3 * (XM)])) + BIT(m, 8) * uc[0]; \
+  const float fmy = BIT(m, 2) * (0.5f * (uc[1] + U[3 * (YM) + 1])) + BIT(m, 10) * uc[1]; \
+  const float fmz = BIT(m, 4) * (0.5f * (uc[2] + U[3 * (ZM) + 2])) + BIT(m, 12) * uc[2]; \
+  const float d = ((0.0f + (fpx - fmx) * hx) + (fpy - fmy) * hy) + (fpz - fmz) * hz; \
+  D[C] = m == 0 ? 0.0f : d; }
+""" + _every_cell("DIV_CELL")
+
+# `iterations` red-black SOR sweeps of L p = b (wind_kernels.sor_update), from the pressure p holds.
 _SOLVE = _GRID + r"""
 float* P = p.data + w * world;
 const float* Bw = b.data + w * world;
@@ -84,44 +123,6 @@ for (int it = 0; it < iterations; ++it)
 """
 
 
-def _every_cell(cell: str) -> str:
-    """A loop over every cell of world w, plane by plane, calling the macro cell(C, XM, XP, YM, YP,
-    ZM, ZP) with the flat indices of the cell and of its six neighbours (clamped to the grid)."""
-    return r"""
-for (int i = 0; i < nx; ++i) {
-  const long ci = i * plane, cim = (i > 0 ? i - 1 : 0) * plane, cip = (i < nx - 1 ? i + 1 : nx - 1) * plane;
-  for (long f = row; f < plane - row; ++f)
-    CELL(ci + f, cim + f, cip + f, ci + f - row, ci + f + row, ci + f - 1, ci + f + 1)
-  for (int j = 0; j < ny; j += ny - 1) {
-    const long r = j * row, rm = (j > 0 ? j - 1 : 0) * row, rp = (j < ny - 1 ? j + 1 : ny - 1) * row;
-    for (int k = 0; k < nz; ++k)
-      CELL(ci + r + k, cim + r + k, cip + r + k, ci + rm + k, ci + rp + k, ci + r + (k > 0 ? k - 1 : 0),
-           ci + r + (k < nz - 1 ? k + 1 : nz - 1))
-  }
-}
-#undef CELL
-#undef BIT
-""".replace("CELL", cell)
-
-
-# b = D u (wind_kernels.divergence_at): per axis the FLUID face means and the OPEN faces' own values.
-_DIVERGENCE = _GRID + r"""
-const float hx = inv_h[0], hy = inv_h[1], hz = inv_h[2];
-const float* U = (const float*)u.data + 3 * w * world;
-const int* M = mask.data + w * world;
-float* D = div.data + w * world;
-#define DIV_CELL(C, XM, XP, YM, YP, ZM, ZP) { \
-  const int m = M[C]; const float* uc = U + 3 * (C); \
-  const float fpx = BIT(m, 1) * (0.5f * (uc[0] + U[3 * (XP)])) + BIT(m, 9) * uc[0]; \
-  const float fpy = BIT(m, 3) * (0.5f * (uc[1] + U[3 * (YP) + 1])) + BIT(m, 11) * uc[1]; \
-  const float fpz = BIT(m, 5) * (0.5f * (uc[2] + U[3 * (ZP) + 2])) + BIT(m, 13) * uc[2]; \
-  const float fmx = BIT(m, 0) * (0.5f * (uc[0] + U[3 * (XM)])) + BIT(m, 8) * uc[0]; \
-  const float fmy = BIT(m, 2) * (0.5f * (uc[1] + U[3 * (YM) + 1])) + BIT(m, 10) * uc[1]; \
-  const float fmz = BIT(m, 4) * (0.5f * (uc[2] + U[3 * (ZM) + 2])) + BIT(m, 12) * uc[2]; \
-  const float d = ((0.0f + (fpx - fmx) * hx) + (fpy - fmy) * hy) + (fpz - fmz) * hz; \
-  D[C] = m == 0 ? 0.0f : d; }
-""" + _every_cell("DIV_CELL")
-
 # u <- u - A G p (wind_kernels.cell_grad): per axis the mean of the two face gradients.
 _GRADIENT = _GRID + r"""
 const float hx = inv_h[0], hy = inv_h[1], hz = inv_h[2];
@@ -147,24 +148,11 @@ def _divergence_world(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.in
     ...
 
 
-@wp.func_native(_GRADIENT)
-def _gradient_world(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float), mask: wp.array4d(dtype=wp.int32),
-                    inv_h: wp.vec3, w: int):
-    ...
-
-
 @wp.kernel
 def divergence_planes(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3,
                       div: wp.array4d(dtype=float)):
     """div = D u of world wp.tid() (launch over nworld, CPU), 0 where the mask is 0."""
     _divergence_world(u, mask, inv_h, div, wp.tid())
-
-
-@wp.kernel
-def subtract_gradient_planes(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float),
-                             mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3):
-    """u <- u - A G p in world wp.tid() (launch over nworld, CPU); cells with mask 0 keep u."""
-    _gradient_world(u, p, mask, inv_h, wp.tid())
 
 
 @wp.func_native(_SOLVE)
@@ -181,6 +169,19 @@ def sor_solve_planes(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), mas
     """`iterations` red-black SOR sweeps of L p = b for world wp.tid() (launch over nworld, CPU):
     jk_parity[j nz + k] = (j + k) & 1, scratch (nworld, ny nz); arrays contiguous."""
     _solve_world(p, b, mask, inv_diag, jk_parity, scratch, inv_h2, omega, iterations, wp.tid())
+
+
+@wp.func_native(_GRADIENT)
+def _gradient_world(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float), mask: wp.array4d(dtype=wp.int32),
+                    inv_h: wp.vec3, w: int):
+    ...
+
+
+@wp.kernel
+def subtract_gradient_planes(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float),
+                             mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3):
+    """u <- u - A G p in world wp.tid() (launch over nworld, CPU); cells with mask 0 keep u."""
+    _gradient_world(u, p, mask, inv_h, wp.tid())
 
 
 def jk_parity(ny: int, nz: int, device: str) -> wp.array:
