@@ -55,9 +55,10 @@ def test_projection_removes_divergence_around_obstacles():
 
 
 def test_serial_cpu_solver_equals_red_black_sweeps():
-    """The CPU path (all sweeps of a world in one native loop, projection_cpu.py) does exactly the updates
-    of the GPU path (one launch per colour), and the sweeps reduce the Poisson residual; from a
-    zero and from a warm pressure, with obstacles that cut the rows the vector loop runs over."""
+    """The CPU path (the projection of a world as native loops, projection_cpu.py) does exactly the
+    updates of the GPU path (one launch per kernel and SOR colour): a whole step on an odd grid with
+    obstacles that cut the rows the vector loops run over, then the SOR alone from a zero and from a
+    warm pressure, which reduces the Poisson residual."""
     import warp as wp
 
     from gsl_mujoco.plume import wind_kernels as K
@@ -68,7 +69,8 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
     for wf in (cpu, gpu):
         wf.reset([1, 2], np.repeat(spheres, 2, axis=0), [2, 1])
         wf.step()
-    assert np.array_equal(cpu._rhs.numpy(), gpu._rhs.numpy())
+    assert np.array_equal(cpu._rhs.numpy(), gpu._rhs.numpy())                  # divergence
+    assert np.array_equal(cpu.velocity.numpy(), gpu.velocity.numpy())          # and the whole step
     warm = cpu.pressure.numpy()
     assert np.abs(warm).max() > 0
     for start in (np.zeros_like(warm), warm):
