@@ -41,9 +41,19 @@ def wasserstein1_weighted(x_a, w_a, x_b, w_b) -> np.ndarray:
             raise ValueError(f"x_{name} {x.shape} and w_{name} {w.shape} must have the same shape (W, N)")
     if x_a.shape[0] != x_b.shape[0]:
         raise ValueError(f"x_a has {x_a.shape[0]} worlds, x_b has {x_b.shape[0]}")
-    z = np.concatenate([x_a, x_b], axis=1)
     signed = np.concatenate([_normalised(w_a, "w_a"), -_normalised(w_b, "w_b")], axis=1)
-    order = np.argsort(z, axis=1, kind="stable")
+    return _merged_w1(x_a, x_b, signed)
+
+
+def _merged_w1(x_a: np.ndarray, x_b: np.ndarray, signed: np.ndarray) -> np.ndarray:
+    """W1 of the points x_a and x_b (W, N) and (W, M) with signed = [w_a, -w_b] normalised (W, N+M)."""
+    z = np.concatenate([x_a, x_b], axis=1)
+    return _sorted_w1(z, signed, np.argsort(z, axis=1, kind="stable"))
+
+
+def _sorted_w1(z: np.ndarray, signed: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """sum_i |F_a(z_i) - F_b(z_i)| (z_{i+1} - z_i) over the support z (W, L) in the sort order `order`,
+    signed (W, L) the normalised weights of a minus those of b."""
     z = np.take_along_axis(z, order, axis=1)
     cdf_diff = np.cumsum(np.take_along_axis(signed, order, axis=1), axis=1)   # F_a - F_b at z_i
     return np.sum(np.abs(cdf_diff[:, :-1]) * np.diff(z, axis=1), axis=1)
@@ -61,10 +71,7 @@ def wasserstein1_same_support(x, w_a, w_b, order=None) -> np.ndarray:
         order = np.argsort(x, axis=1, kind="stable")
     elif np.shape(order) != x.shape:
         raise ValueError(f"order {np.shape(order)} must have the shape of x {x.shape}")
-    z = np.take_along_axis(x, order, axis=1)
-    signed = _normalised(w_a, "w_a") - _normalised(w_b, "w_b")
-    cdf_diff = np.cumsum(np.take_along_axis(signed, order, axis=1), axis=1)
-    return np.sum(np.abs(cdf_diff[:, :-1]) * np.diff(z, axis=1), axis=1)
+    return _sorted_w1(x, _normalised(w_a, "w_a") - _normalised(w_b, "w_b"), order)
 
 
 def posterior_shift(particles_prev, weights_prev, particles, weights, order=None) -> np.ndarray:
@@ -78,15 +85,22 @@ def posterior_shift(particles_prev, weights_prev, particles, weights, order=None
     if p0.ndim != 3 or p1.ndim != 3 or p0.shape[2] != 3 or p1.shape[2] != 3:
         raise ValueError(f"particles must be (W, N, 3); got {p0.shape} and {p1.shape}")
     w0, w1 = np.asarray(weights_prev, dtype=np.float64), np.asarray(weights, dtype=np.float64)
+    if w0.shape != p0.shape[:2] or w1.shape != p1.shape[:2]:
+        raise ValueError(f"weights {w0.shape}, {w1.shape} must be (W, N) for particles {p0.shape}, {p1.shape}")
     out = np.zeros(p1.shape[0])
     same = np.all(p0 == p1, axis=(1, 2)) if p0.shape == p1.shape else np.zeros(p1.shape[0], bool)
     moved = ~same
-    for d in range(3):
-        if same.any():
-            out[same] += wasserstein1_same_support(p1[same, :, d], w1[same], w0[same],
-                                                   None if order is None else np.asarray(order)[same, :, d])
-        if moved.any():
-            out[moved] += wasserstein1_weighted(p1[moved, :, d], w1[moved], p0[moved, :, d], w0[moved])
+    # the weights are normalised once for the 3 coordinates
+    if same.any():
+        signed = _normalised(w1[same], "w_a") - _normalised(w0[same], "w_b")
+        for d in range(3):
+            x = p1[same, :, d]
+            order_d = np.argsort(x, axis=1, kind="stable") if order is None else np.asarray(order)[same, :, d]
+            out[same] += _sorted_w1(x, signed, order_d)
+    if moved.any():
+        signed = np.concatenate([_normalised(w1[moved], "w_a"), -_normalised(w0[moved], "w_b")], axis=1)
+        for d in range(3):
+            out[moved] += _merged_w1(p1[moved, :, d], p0[moved, :, d], signed)
     return out
 
 

@@ -74,6 +74,14 @@ def test_posterior_shift_mixes_resampled_and_reweighted_worlds():
     np.testing.assert_array_equal(posterior_shift(prev, w0, now, w1, order), posterior_shift(prev, w0, now, w1))
     with pytest.raises(ValueError, match="order"):
         wasserstein1_same_support(now[:, :, 0], w0, w1, order[:, :10, 0])
+    # the weights are normalised once for the 3 coordinates: the same bits as the per-coordinate forms
+    kept = [0, 2]
+    np.testing.assert_array_equal(posterior_shift(prev, w0, now, w1)[kept], sum(
+        wasserstein1_same_support(now[kept, :, d], w1[kept], w0[kept]) for d in range(3)))
+    np.testing.assert_array_equal(posterior_shift(prev, w0, now, w1)[1:2], sum(
+        wasserstein1_weighted(now[1:2, :, d], w1[1:2], prev[1:2, :, d], w0[1:2]) for d in range(3)))
+    with pytest.raises(ValueError, match="weights"):
+        posterior_shift(prev, w0[:, :10], now, w1)
 
 
 def test_r_emd_deadzone_gain_and_ceiling():
