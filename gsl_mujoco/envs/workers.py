@@ -35,13 +35,13 @@ def _next_command(conn, spin_s: float):
     return conn.recv()
 
 
-def _serve(conn, kwargs: dict, seeds, spin_s: float = SPIN_S) -> None:
+def _serve(conn, kwargs: dict, seeds) -> None:
     from ..mission import Mission
 
     mission = Mission(seeds=seeds, **kwargs)
     while True:
         try:
-            cmd, arg = _next_command(conn, spin_s)
+            cmd, arg = _next_command(conn, SPIN_S)
         except EOFError:          # the parent is gone: nothing more to do
             return
         if cmd == "reset":

@@ -99,10 +99,10 @@ class WindField:
             raise ConfigError(f"layout = {layout!r} is not one of ['cpu', 'gpu']")
         if layout == "cpu" and self.device != "cpu":
             raise ConfigError(f"layout = 'cpu' runs on device 'cpu' only (device = {self.device!r})")
-        self._serial_sor = layout == "cpu"
-        self._per = nz if self._serial_sor else 1
+        self._cpu_layout = layout == "cpu"
+        self._per = nz if self._cpu_layout else 1
         self._dim = (W, nx, ny, nz // self._per)
-        if self._serial_sor:
+        if self._cpu_layout:
             self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
             self._jk_parity = CPU.jk_parity(ny, nz, dev)
             self._sor_scratch = wp.zeros((W, ny * nz), dtype=float, device=dev)
@@ -168,7 +168,7 @@ class WindField:
         wp.launch(K.mark_solid, dim=self.shape, inputs=[self.obstacles, self.obstacle_counts, self.h],
                   outputs=[self.solid], device=self.device)
         wp.launch(K.mark_faces, dim=self.shape, inputs=[self.solid], outputs=[self._mask], device=self.device)
-        if self._serial_sor:
+        if self._cpu_layout:
             wp.launch(K.sor_inverse_diagonal, dim=self.shape, inputs=[self._mask, self._inv_h2],
                       outputs=[self._inv_diag], device=self.device)
         else:
@@ -260,7 +260,7 @@ class WindField:
         """Helmholtz-Hodge projection: b = D u, red-black SOR on L p = b from the last p, u -= A G p
         (the CPU layout runs each as one native loop per world, projection_cpu.py)."""
         cfg, dev = self.cfg, self.device
-        if self._serial_sor:                          # Warp runs CPU threads serially anyway
+        if self._cpu_layout:                          # Warp runs CPU threads serially anyway
             wp.launch(CPU.divergence_planes, dim=self.nworld, inputs=[self.velocity, self._mask, self._inv_h],
                       outputs=[self._rhs], device=dev)
             wp.launch(CPU.sor_solve_planes, dim=self.nworld,
