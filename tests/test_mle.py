@@ -5,6 +5,7 @@ import pytest
 
 from gsl_mujoco.config import ConfigError, ForwardConfig, MLEConfig, PlumeConfig, SensorConfig
 from gsl_mujoco.estimation import forward
+from gsl_mujoco.estimation import mle as mle_module
 from gsl_mujoco.estimation.forward import ForwardModel
 from gsl_mujoco.estimation.mle import MLE, ScoreMemo, centred, projected_correlation
 
@@ -101,25 +102,56 @@ def test_device_cache_of_predictions_scores_like_the_host_cache():
     np.testing.assert_allclose(got, want, rtol=2e-4, atol=1e-6 * want.max())
 
 
-def test_score_memo_scores_each_distinct_position_once_and_returns_full_scores():
+@pytest.mark.parametrize("tail", [(), (4,)], ids=["scores", "predictions"])
+def test_score_memo_evaluates_each_distinct_position_once_and_returns_full_values(tail):
     """Repeated positions (within a call, or from the previous call) are not evaluated again, and
-    every returned score equals a full evaluation."""
+    every returned value equals a full evaluation: scores (n,H) or predictions (n,H,N)."""
     rng = np.random.default_rng(3)
-    score_of = lambda cand: np.sin(cand @ np.array([1.0, 2.0, 3.0]))      # any deterministic score
+    weights = np.arange(1.0, 1.0 + 3 * int(np.prod(tail))).reshape((3,) + tail)
+    value_of = lambda cand: np.sin(np.tensordot(cand, weights, axes=1))   # any deterministic value
     calls = []
 
     def evaluate(cand, todo):
         calls.append(int(todo.sum()))
-        return np.where(todo, score_of(cand), np.nan)
+        return np.where(todo.reshape(todo.shape + (1,) * len(tail)), value_of(cand), np.nan)
 
     memo = ScoreMemo(evaluate)
     a = rng.integers(0, 5, (2, 27, 3)).astype(float)       # many repeats inside the set
-    np.testing.assert_array_equal(memo(a), score_of(a))
+    np.testing.assert_array_equal(memo(a), value_of(a))
     assert calls[0] == sum(len(np.unique(a[w], axis=0)) for w in range(2)) < a.shape[0] * a.shape[1]
     b = a + np.array([1.0, 0.0, 0.0])                      # a shifted stencil: overlaps the last one
-    np.testing.assert_array_equal(memo(b), score_of(b))
+    np.testing.assert_array_equal(memo(b), value_of(b))
     new = sum(len({tuple(p) for p in b[w]} - {tuple(p) for p in a[w]}) for w in range(2))
     assert calls[1] == new < sum(len(np.unique(b[w], axis=0)) for w in range(2))
+    np.testing.assert_array_equal(memo(b), value_of(b))    # all repeats: nothing evaluated
+    assert len(calls) == 2
+
+
+def test_predictions_of_the_todo_hypotheses_are_those_of_the_full_prediction(monkeypatch):
+    """The numpy search predicts only its new positions, in blocks of worlds ordered by their
+    count, and gets the very numbers of one full predict() there."""
+    monkeypatch.setattr(forward, "PAIR_BLOCK", 3000)               # several blocks of worlds
+    rng = np.random.default_rng(5)
+    mle = MLE(MLEConfig(), PLUME, nworld=5)
+    R = rng.uniform((20, 10, 1), (200, 110, 11), (5, 40, 3))
+    U = np.tile(rng.normal(size=(5, 1, 3)), (1, 40, 1))
+    cand = rng.uniform((0, 0, 0), (256, 128, 12), (5, 27, 3))
+    todo = rng.random((5, 27)) < np.array([0.9, 0.1, 0.5, 0.0, 0.3])[:, None]
+    got = mle._predict_where(R, U, cand, todo)
+    want = ForwardModel(PLUME).predict(R, U, cand)
+    assert todo.sum() > 0 and (want[todo] > 0).any()
+    np.testing.assert_array_equal(got[todo], want[todo])
+
+
+def test_search_with_memo_gives_the_estimates_of_full_evaluations(monkeypatch):
+    """Skipping repeated positions changes no estimate: the same bits as scoring every candidate."""
+    src, wind, path = survey(6, seed=3)
+    estimates = []
+    for memo in (ScoreMemo, lambda evaluate: lambda cand: evaluate(cand, np.ones(cand.shape[:2], bool))):
+        monkeypatch.setattr(mle_module, "ScoreMemo", memo)
+        mle = MLE(MLEConfig(alpha=0.0, window=len(path)), PLUME, nworld=6)
+        estimates.append(run_survey(mle, src, wind, path, 3e-4, np.random.default_rng(4))[0])
+    np.testing.assert_array_equal(estimates[0], estimates[1])
 
 
 def survey(nworld, seed):

@@ -5,11 +5,13 @@ forward model driven by the fractional-filtered wind, Eq. (gl_weights), recorded
 The search is coarse-to-fine: the coarse grid's predictions are cached per window slot (each new
 sample costs one column of H_coarse forward evaluations), so a coarse pass is one product per
 world; then `refine_levels` 3x3x3 stencils at halving spacing around the `refine_top` best points, and a
-hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum. With the forward
-model's "warp" backend the coarse cache lives on the model's device and every score is a kernel
-(ForwardModel.cached_correlation for the coarse pass, ForwardModel.correlation for the refinement
-and the hill-climb, which skip positions already scored: ScoreMemo); a search moves its window to
-the device once.
+hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum. The refinement and
+the hill-climb evaluate each distinct position once per search (ScoreMemo: about half the candidates
+repeat one). With the forward model's "warp" backend the coarse cache lives on the model's device and
+every score is a kernel (ForwardModel.cached_correlation for the coarse pass,
+ForwardModel.correlation for the refinement and the hill-climb); a search moves its window to the
+device once. With "numpy" the memo keeps predictions, and the scores are those of the full
+prediction arrays, bit for bit.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ import numpy as np
 from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, MLEConfig
+from . import forward as forward_model
 from .forward import ForwardModel, check_bounds, source_bounds, world_blocks
 from .fractional import FractionalWindFilter
 
@@ -80,35 +83,42 @@ def _same_position(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class ScoreMemo:
-    """Scores of one search's hypotheses, reused where a candidate repeats a position scored in the
+    """Values of one search's hypotheses, reused where a candidate repeats a position evaluated in the
     previous call or earlier in the same call: the refinement stencils of the top hypotheses overlap,
-    and each hill-climb stencil shares 8-18 of its 27 points with the previous one. The scores are
-    those of a full evaluation (each hypothesis is scored on its own).
+    and each hill-climb stencil shares 8-18 of its 27 points with the previous one. A value is that
+    of a full evaluation (each hypothesis is evaluated on its own): the fused Eq. (proj_mle) score
+    (n,H) on the device, the predictions a(theta) over the window (n,H,N) on the host.
 
-    evaluate(cand (n,H,3), todo (n,H) bool) -> (n,H) scores (where todo)."""
+    evaluate(cand (n,H,3), todo (n,H) bool) -> (n,H,...) values (where todo)."""
 
     def __init__(self, evaluate):
         self.evaluate = evaluate
         self.pos = None                                              # (n,K,3) last call's positions
-        self.score = None                                            # (n,K) and their scores
+        self.value = None                                            # (n,K,...) and their values
         self.evaluated = 0                                           # hypotheses evaluated
 
     def __call__(self, cand: np.ndarray) -> np.ndarray:
         n, H, _ = cand.shape
         first = _same_position(cand, cand).argmax(axis=2)                   # first equal index
-        score = np.zeros((n, H))
-        hit = np.zeros((n, H), bool)
+        todo = first == np.arange(H)
+        value = None
         if self.pos is not None:
             same = _same_position(cand, self.pos)                           # (n,H,K)
-            hit = same.any(axis=2)
-            score = np.where(hit, np.take_along_axis(self.score, same.argmax(axis=2), axis=1), 0.0)
-        todo = ~hit & (first == np.arange(H))
+            todo &= ~same.any(axis=2)
+            value = _rows(self.value, same.argmax(axis=2))         # right where a position repeats
         if todo.any():
-            score = np.where(todo, self.evaluate(cand, todo), score)
+            fresh = self.evaluate(cand, todo)
+            todo_rows = todo.reshape(todo.shape + (1,) * (fresh.ndim - 2))
+            value = fresh if value is None else np.where(todo_rows, fresh, value)
             self.evaluated += int(todo.sum())
-        score = np.take_along_axis(score, first, axis=1)             # duplicates take their first's
-        self.pos, self.score = cand, score
-        return score
+        value = _rows(value, first)                                 # duplicates take their first's
+        self.pos, self.value = cand, value
+        return value
+
+
+def _rows(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """a[w, index[w, h]] for a (n,K,...) and index (n,H) -> (n,H,...)."""
+    return np.take_along_axis(a, index.reshape(index.shape + (1,) * (a.ndim - 2)), axis=1)
 
 
 class MLE:
@@ -239,10 +249,13 @@ class MLE:
         if self._on_device:                       # fused kernel; each distinct position scored once
             evaluate = ScoreMemo(lambda cand, todo: self.forward.correlation(window, cand, cfg.eps_mle,
                                                                              cfg.nonnegative, todo))
-        else:
-            evaluate = lambda cand: by_worlds(len(idx), cand.shape[1] * cfg.window, lambda b: (
-                projected_correlation(Y[b], self.forward.predict(R[b], U[b], cand[b]), cfg.eps_mle, mask[b],
-                                      cfg.nonnegative)))
+        else:                                     # each distinct position predicted once
+            predictions = ScoreMemo(lambda cand, todo: self._predict_where(R, U, cand, todo))
+
+            def evaluate(cand):
+                A = predictions(cand)
+                return by_worlds(len(idx), A[0].size, lambda b: projected_correlation(
+                    Y[b], A[b], cfg.eps_mle, mask[b], cfg.nonnegative))
         for _ in range(cfg.refine_levels):
             spacing = spacing / 2.0
             cand = np.clip(centres[:, :, None, :] + _STENCIL * spacing, lo, hi).reshape(len(idx), -1, 3)
@@ -256,3 +269,21 @@ class MLE:
                 break
             best = cand[np.arange(len(idx)), step]
         return best
+
+    def _predict_where(self, R, U, cand, todo) -> np.ndarray:
+        """The predictions (n,H,N) of the hypotheses cand (n,H,3) over the windows R, U (n,N,3), where
+        todo (n,H) (elsewhere any numbers). Worlds go by falling todo count, in blocks of about
+        forward.PAIR_BLOCK pairs, each world's todo hypotheses padded to the block's first count;
+        elementwise, so the numbers of predict(R, U, cand) there."""
+        count = todo.sum(axis=1)
+        worlds = np.argsort(-count, kind="stable")
+        order = np.argsort(~todo, axis=1, kind="stable")                 # each world's todo first
+        out = np.empty(cand.shape[:2] + R.shape[1:2])
+        start = 0
+        while start < len(worlds) and count[worlds[start]] > 0:
+            k = int(count[worlds[start]])
+            ws = worlds[start:start + max(forward_model.PAIR_BLOCK // (k * out.shape[2]), 1)]
+            rows = order[ws, :k]
+            out[ws[:, None], rows] = self.forward.predict(R[ws], U[ws], cand[ws[:, None], rows])
+            start += len(ws)
+        return out
