@@ -101,24 +101,23 @@ class ScoreMemo:
         n, H, _ = cand.shape
         first = _same_position(cand, cand).argmax(axis=2)                   # first equal index
         todo = first == np.arange(H)
-        value = None
+        seen = np.zeros_like(todo)
         if self.pos is not None:
             same = _same_position(cand, self.pos)                           # (n,H,K)
-            todo &= ~same.any(axis=2)
-            value = _rows(self.value, same.argmax(axis=2))         # right where a position repeats
+            seen = todo & same.any(axis=2)                     # first occurrences evaluated before
+            todo &= ~seen
         if todo.any():
-            fresh = self.evaluate(cand, todo)
-            todo_rows = todo.reshape(todo.shape + (1,) * (fresh.ndim - 2))
-            value = fresh if value is None else np.where(todo_rows, fresh, value)
+            value = self.evaluate(cand, todo)
             self.evaluated += int(todo.sum())
-        value = _rows(value, first)                                 # duplicates take their first's
+        else:
+            value = np.empty((n, H) + self.value.shape[2:], self.value.dtype)
+        w, h = np.nonzero(seen)
+        if w.size:
+            value[w, h] = self.value[w, same[w, h].argmax(axis=1)]
+        w, h = np.nonzero(first != np.arange(H))
+        value[w, h] = value[w, first[w, h]]                         # duplicates take their first's
         self.pos, self.value = cand, value
         return value
-
-
-def _rows(a: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """a[w, index[w, h]] for a (n,K,...) and index (n,H) -> (n,H,...)."""
-    return np.take_along_axis(a, index.reshape(index.shape + (1,) * (a.ndim - 2)), axis=1)
 
 
 class MLE:
