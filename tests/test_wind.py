@@ -55,7 +55,8 @@ def test_projection_removes_divergence_around_obstacles():
 
 
 def test_serial_cpu_solver_equals_red_black_sweeps():
-    """The CPU path (the projection of a world as native loops, projection_cpu.py) does exactly the
+    """The CPU path (advection and projection of a world as native loops, advection_cpu.py and
+    projection_cpu.py) does exactly the
     updates of the GPU path (one launch per kernel and SOR colour): a whole step on an odd grid with
     obstacles that cut the rows the vector loops run over, then the SOR alone from a zero and from a
     warm pressure, which reduces the Poisson residual."""
@@ -89,12 +90,14 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
         WindField(PlumeConfig(grid=GRID), layout="cpu-ish")
 
 
-def test_gpu_launch_layout_gives_the_cpu_result():
+@pytest.mark.parametrize("order", [1, 2], ids=["euler", "rk2"])
+def test_gpu_launch_layout_gives_the_cpu_result(order):
     """The GPU layout (one cell per thread, one launch per SOR colour), run on the CPU, gives
-    bit-identical fields to the CPU layout (columns per thread, native projection)."""
+    bit-identical fields to the CPU layout (columns per thread, native advection and projection),
+    with either backtrace of the advection."""
     fields = []
     for layout in ("cpu", "gpu"):
-        wf = WindField(PlumeConfig(grid=GRID, viscosity=5.0), nworld=2, layout=layout)
+        wf = WindField(PlumeConfig(grid=GRID, viscosity=5.0, advection_order=order), nworld=2, layout=layout)
         wf.reset([3, 4], np.repeat(SPHERES, 2, axis=0), [2, 2])
         for _ in range(3):
             wf.step()

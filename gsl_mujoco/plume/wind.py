@@ -36,6 +36,7 @@ from ..config import ConfigError, PlumeConfig, check_obstacles
 from ..config._validate import check_range
 from ..warp_util import resolve_device
 from . import wind_kernels as K
+from . import advection_cpu
 from . import projection_cpu as CPU
 
 # Projections applied by reset() to the forced initial field, each cfg.sor_iterations sweeps
@@ -91,9 +92,9 @@ class WindField:
         self._mean = wp.zeros(W, dtype=wp.vec3, device=dev)
         self._res_sum = wp.zeros(W, dtype=float, device=dev)
         self._res_cells = wp.zeros(W, dtype=float, device=dev)
-        # launch layout. "cpu": a whole column along z per thread (amortises per-thread cost) and the
-        # projection of a world in one thread, as native loops (projection_cpu.py); "gpu": one cell
-        # per thread, one launch per SOR colour
+        # launch layout. "cpu": a whole column along z per thread (amortises per-thread cost), and the
+        # advection and the projection of a world in one thread, as native loops (advection_cpu.py,
+        # projection_cpu.py); "gpu": one cell per thread, one launch per SOR colour
         layout = layout or ("cpu" if self.device == "cpu" else "gpu")
         if layout not in ("cpu", "gpu"):
             raise ConfigError(f"layout = {layout!r} is not one of ['cpu', 'gpu']")
@@ -189,9 +190,13 @@ class WindField:
         check_range("dt", dt, 0.0, None, lo_open=True)
         cfg = self.cfg
         t0 = self._tick()
-        wp.launch(K.advect, dim=self._dim, inputs=[self.velocity, self.solid, self.h, dt,
-                                                   int(cfg.advection_order == 2), self._per],
-                  outputs=[self._scratch], device=self.device)
+        rk2 = int(cfg.advection_order == 2)
+        if self._cpu_layout:                                  # one native loop per world
+            wp.launch(advection_cpu.advect_planes, dim=self.nworld,
+                      inputs=[self.velocity, self.solid, self.h, dt, rk2], outputs=[self._scratch], device=self.device)
+        else:
+            wp.launch(K.advect, dim=self._dim, inputs=[self.velocity, self.solid, self.h, dt, rk2, self._per],
+                      outputs=[self._scratch], device=self.device)
         advected = self._diffuse(dt) if cfg.viscosity > 0.0 else self._scratch
         t1 = self._tick()
         decay = wp.vec3(math.exp(-cfg.ou_kappa_uv * dt), math.exp(-cfg.ou_kappa_uv * dt),
