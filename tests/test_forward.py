@@ -185,6 +185,30 @@ def test_the_numpy_model_by_blocks_gives_the_same_numbers(monkeypatch):
     assert whole.dtype == np.float64 and whole.max() > 1e-4
 
 
+@pytest.mark.parametrize("plume", [PlumeConfig(), PlumeConfig(langevin=False), PlumeConfig(buoyancy_decay=0.0)],
+                         ids=["default", "no-langevin", "linear-rise"])
+def test_the_native_loops_give_the_numpy_formulas_bit_for_bit(plume):
+    """forward_native's passes make numpy's float32 operations in numpy's order (and use numpy's
+    exp), so their concentrations are the array formulas' to the last bit: random pairs, a calm and a
+    near-calm wind (the floor speed), hypotheses on the sensor points, ages clipped at 0 and at A,
+    and a block larger than the last (the scratch grows)."""
+    rng = np.random.default_rng(7)
+    model = ForwardModel(plume)
+    for W, H, N in ((5, 40, 60), (9, 50, 120)):
+        pts = rng.uniform([0, 0, 0], [256, 128, 30], (W, N, 3)).astype(np.float32)
+        hyp = rng.uniform([0, 0, 0], [256, 128, 12], (W, H, 3)).astype(np.float32)
+        wind = rng.normal([1.0, 0.5, 0.0], 1.5, (W, N, 3)).astype(np.float32)
+        wind[0, :4], wind[1, :4] = 0.0, 1e-9
+        hyp[2, :3] = pts[2, :3]                                    # r = theta: dx = dy = dz = 0
+        axes = lambda x: [np.ascontiguousarray(x[..., i]) for i in range(3)]
+        r, u = axes(pts[:, None]), axes(model._floor_speed(wind[:, None]))
+        want = model._pairs_numpy(r, u, hyp)
+        got = model._pairs(r, u, hyp)
+        assert got.dtype == want.dtype == np.float32 and np.all(np.isfinite(want)) and (want > 1e-6).any()
+        assert (want == 0).any() and (want > 0).mean() > 0.2       # both tails and the plume are exercised
+        np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
+
+
 def test_source_bounds():
     assert source_bounds(PlumeConfig()) == ((0.0, 256.0), (0.0, 128.0), (0.0, 12.0))
     with pytest.raises(ConfigError):

@@ -20,9 +20,10 @@ ground-reflected Gaussian plume Q / (2 pi |u| sigma_y sigma_z) exp(...) (the erf
 source and upwind it stays smooth: the erf of the release time a = 0 takes the concentration to 0
 upwind over the along-wind puff size instead of a step.
 
-Two implementations of the same closed form (ForwardConfig.backend): "numpy" (~40 array operations
-per (hypothesis, point) pair, ~100 ns on one CPU core; the reference, used for the README's tables)
-and "warp" (forward_kernels.py: one float32 thread per pair, or per hypothesis summing Eq. (proj_mle)
+Two implementations of the same closed form (ForwardConfig.backend): "numpy" (the reference, used
+for the README's tables: _plume's ~100 float32 array operations per (hypothesis, point) pair, run by
+native loops with numpy's exp in between, forward_native.py, to the same bits, ~35 ns a pair on
+one CPU core against ~95 for the array operations) and "warp" (forward_kernels.py: one float32 thread per pair, or per hypothesis summing Eq. (proj_mle)
 over a window, on the CPU or next to the plume on its GPU; a term whose Gaussian factor is below
 e^-40 counts 0 there without its erf terms). They agree to ~1e-4 relative (tests/test_forward.py).
 
@@ -42,6 +43,7 @@ from ..config import ConfigError, PlumeConfig
 from ..config.estimation import SOURCE_Z_MAX, ForwardConfig
 from ..warp_util import resolve_device
 from . import forward_kernels as K
+from . import forward_native
 
 __all__ = ["ForwardModel", "source_bounds", "erf"]
 
@@ -120,6 +122,7 @@ class ForwardModel:
         self.c_b = float(plume_cfg.buoyancy_decay)
         self.max_age = float(cfg.max_age if cfg.max_age is not None else
                              plume_cfg.puff_capacity * plume_cfg.release_interval)
+        self._native_plume = forward_native.Plume(forward_native.parameters(self, _P, _A))
         self.params = K.PlumeParams()
         for name, value in (("q", self.q), ("var0", self.var0), ("var_rate", wp.vec3(*self.var_rate)),
                             ("a_b", self.a_b), ("c_b", self.c_b), ("max_age", self.max_age),
@@ -243,7 +246,12 @@ class ForwardModel:
     # --- the model ---
     def _pairs(self, r, u, th) -> np.ndarray:
         """C for points r = (x, y, z) and floored winds u = (ux, uy, uz), each (W,1,N), and hypotheses
-        th (W,H,3) -> (W,H,N) float32."""
+        th (W,H,3) -> (W,H,N) float32: _plume's numbers, from its native loops (forward_native.py)."""
+        stack = lambda x: np.stack([a[:, 0] for a in x])                # (3, W, N)
+        return self._native_plume(stack(r), stack(u), np.ascontiguousarray(th))
+
+    def _pairs_numpy(self, r, u, th) -> np.ndarray:
+        """_pairs by numpy's array operations (the reference the native loops are tested against)."""
         d = [r[i] - th[:, :, None, i] for i in range(3)]              # r - theta, each (W,H,N)
         zsum = r[2] + th[:, :, None, 2]                               # r_z + theta_z, for the image
         with np.errstate(over="ignore", invalid="ignore"):            # absurd winds give inf/NaN, not noise
