@@ -191,10 +191,10 @@ def test_the_native_loops_give_the_numpy_formulas_bit_for_bit(plume):
     """forward_native's passes make numpy's float32 operations in numpy's order (and use numpy's
     exp), so their concentrations are the array formulas' to the last bit: random pairs, a calm and a
     near-calm wind (the floor speed), hypotheses on the sensor points, ages clipped at 0 and at A,
-    and a block larger than the last (the scratch grows)."""
+    blocks larger than the last (the scratch grows), inner loops over points and over hypotheses."""
     rng = np.random.default_rng(7)
     model = ForwardModel(plume)
-    for W, H, N in ((5, 40, 60), (9, 50, 120)):
+    for W, H, N in ((5, 40, 60), (9, 50, 120), (6, 300, 1), (3, 70, 20)):    # inner loop: points, hypotheses
         pts = rng.uniform([0, 0, 0], [256, 128, 30], (W, N, 3)).astype(np.float32)
         hyp = rng.uniform([0, 0, 0], [256, 128, 12], (W, H, 3)).astype(np.float32)
         wind = rng.normal([1.0, 0.5, 0.0], 1.5, (W, N, 3)).astype(np.float32)

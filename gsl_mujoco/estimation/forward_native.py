@@ -88,39 +88,58 @@ const bool linear_rise = P[16] != 0.0f;
   ERF_T(x) * (A3 + ERF_T(x) * A4)))) * (G), x)
 #define ERF_T(x) (1.0f / (1.0f + erf_p * __builtin_fabsf(x)))
 #define SQ(x) (-__builtin_fabsf(x) * __builtin_fabsf(x))
-for (long w = 0; w < nw; ++w)
-  for (long h = 0; h < nh; ++h) {
-    const long wh = w * nh + h;
-    const float tx = T[3 * wh], ty = T[3 * wh + 1], tz = T[3 * wh + 2];
-    if (stage == 0) {
-#pragma clang loop vectorize(enable)
-      for (long pt = 0; pt < npt; ++pt) {
-        TRAVEL
-        E[e] = neg_cb * a0;
-      }
-    } else if (stage == 1) {
-#pragma clang loop vectorize(enable)
-      for (long pt = 0; pt < npt; ++pt) {
-        TRAVEL PUFFS
-        E[n + e] = -emin_r; E[2 * n + e] = -emin_i;
-        E[3 * n + e] = SQ(hi_r); E[4 * n + e] = SQ(lo_r); E[5 * n + e] = SQ(hi_i); E[6 * n + e] = SQ(lo_i);
-      }
-    } else {
-#pragma clang loop vectorize(enable)
-      for (long pt = 0; pt < npt; ++pt) {
-        TRAVEL PUFFS
-        const float real = X[n + e] * half_sqrt_pi * width * (ERF(hi_r, X[3 * n + e]) - ERF(lo_r, X[4 * n + e]));
-        const float image = X[2 * n + e] * half_sqrt_pi * width * (ERF(hi_i, X[5 * n + e]) - ERF(lo_i, X[6 * n + e]));
-        O[e] = norm_q / __builtin_sqrtf(vx * vy * vz) * (real + image);
-      }
-    }
-  }
+if (stage == 0) { LOOPS(TRAVEL E[e] = neg_cb * a0;) }
+else if (stage == 1) { LOOPS(TRAVEL PUFFS
+  E[n + e] = -emin_r; E[2 * n + e] = -emin_i;
+  E[3 * n + e] = SQ(hi_r); E[4 * n + e] = SQ(lo_r); E[5 * n + e] = SQ(hi_i); E[6 * n + e] = SQ(lo_i);) }
+else { LOOPS(TRAVEL PUFFS
+  const float real = X[n + e] * half_sqrt_pi * width * (ERF(hi_r, X[3 * n + e]) - ERF(lo_r, X[4 * n + e]));
+  const float image = X[2 * n + e] * half_sqrt_pi * width * (ERF(hi_i, X[5 * n + e]) - ERF(lo_i, X[6 * n + e]));
+  O[e] = norm_q / __builtin_sqrtf(vx * vy * vz) * (real + image);) }
 #undef CLOSEST
 #undef ERF
 #undef ERF_T
 #undef SQ
 }
-""".replace("TRAVEL", _TRAVEL.replace("\n", " ")).replace("PUFFS", _PUFFS)
+"""
+
+
+def _loops(body: str) -> str:
+    """Two loop nests over the pairs (w, h, pt) around `body`, the inner loop (which vectorises)
+    over the points where there are more of them than hypotheses, else over the hypotheses (the
+    PF's particles and the MLE's coarse column at one point)."""
+    hypothesis = "const long wh = w * nh + h; const float tx = T[3 * wh], ty = T[3 * wh + 1], tz = T[3 * wh + 2];"
+    return f"""
+if (npt >= nh) {{
+  for (long w = 0; w < nw; ++w)
+    for (long h = 0; h < nh; ++h) {{
+      {hypothesis}
+#pragma clang loop vectorize(enable)
+      for (long pt = 0; pt < npt; ++pt) {{ {body} }}
+    }}
+}} else {{
+  for (long w = 0; w < nw; ++w)
+    for (long pt = 0; pt < npt; ++pt) {{
+#pragma clang loop vectorize(enable)
+      for (long h = 0; h < nh; ++h) {{ {hypothesis} {body} }}
+    }}
+}}"""
+
+
+def _expand(source: str) -> str:
+    """Each LOOPS(body) of the source as _loops(body), with TRAVEL and PUFFS written out."""
+    source = source.replace("TRAVEL", _TRAVEL).replace("PUFFS", _PUFFS)
+    while "LOOPS(" in source:
+        start = source.index("LOOPS(") + len("LOOPS(")
+        depth, end = 1, start
+        while depth:
+            depth += {"(": 1, ")": -1}.get(source[end], 0)
+            end += 1
+        source = source[:start - len("LOOPS(")] + _loops(source[start:end - 1]) + source[end:]
+    return source
+
+
+_PASS = _expand(_PASS)
 
 
 @wp.func_native(_PASS)
