@@ -1,6 +1,7 @@
 """The numpy backend's closed form (forward.ForwardModel._plume) as one native C++ loop per pass
 (Warp's func_native on the CPU), with numpy's own exp in between: bit-identical to the numpy
-formulas, ~6x faster per (hypothesis, point) pair.
+formulas, ~2.5x faster per (hypothesis, point) pair (~35 against ~95 ns on one core of this
+project's CPU; numpy's seven exponentials are about half of what is left).
 
 The closed form is ~100 float32 operations per pair with 7 exponentials. numpy runs each operation
 as a pass over a block of pairs (about 1 ns per pair and operation, ~95 ns a pair); here the
@@ -31,7 +32,7 @@ wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 N_EXP = 7                                          # exponentials per pair: decay, 2 Gaussians, 4 erf
 
 # The terms of one pair (w, h, pt), e = its flat index: a0 first (TRAVEL), then the puff and its image
-# up to their exponents (PUFFS); each pass is its own loop over the points (no branch inside).
+# up to their exponents (PUFFS); each pass is its own loop nest (_loops: no branch inside).
 _TRAVEL = r"""
   const long q = w * npt + pt, e = wh * npt + pt;
   const float ux = U[q], uy = U[plane + q], uz = U[2 * plane + q];
