@@ -23,9 +23,9 @@ upwind over the along-wind puff size instead of a step.
 Two implementations of the same closed form (ForwardConfig.backend): "numpy" (the reference, used
 for the README's tables: _plume's ~100 float32 array operations per (hypothesis, point) pair, run by
 native loops with numpy's exp in between, forward_native.py, to the same bits, ~35 ns a pair on
-one CPU core against ~95 for the array operations) and "warp" (forward_kernels.py: one float32 thread per pair, or per hypothesis summing Eq. (proj_mle)
-over a window, on the CPU or next to the plume on its GPU; a term whose Gaussian factor is below
-e^-40 counts 0 there without its erf terms). They agree to ~1e-4 relative (tests/test_forward.py).
+one CPU core against ~95 for the array operations) and "warp" (forward_kernels.py: one float32
+thread per pair, or per hypothesis summing Eq. (proj_mle) over a window, on the CPU or next to the
+plume on its GPU; a term whose Gaussian factor is below e^-40 counts 0 there without its erf terms). They agree to ~1e-4 relative (tests/test_forward.py).
 
 Accuracy against a dense sum of puffs (tests/test_forward.py): within 3% from ~40 m downwind; within
 ~20 m of the source, where the buoyant rise (4.55 m/s) curves the path, within a factor of about 2 on
