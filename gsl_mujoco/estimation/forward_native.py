@@ -62,7 +62,7 @@ _PUFFS = r"""
   CLOSEST(i, bb + ei * ei / vz, bv - ei * wz / vz)      /* its ground image */
 """
 
-_PASS = r"""
+_HEADER = r"""
 {
 #pragma clang fp contract(off)
 const float* __restrict__ R = r.data;              /* (3, nw, npt) points */
@@ -89,14 +89,20 @@ const bool linear_rise = P[16] != 0.0f;
   ERF_T(x) * (A3 + ERF_T(x) * A4)))) * (G), x)
 #define ERF_T(x) (1.0f / (1.0f + erf_p * __builtin_fabsf(x)))
 #define SQ(x) (-__builtin_fabsf(x) * __builtin_fabsf(x))
-if (stage == 0) { LOOPS(TRAVEL E[e] = neg_cb * a0;) }
-else if (stage == 1) { LOOPS(TRAVEL PUFFS
+"""
+
+_EXPONENTS = r"""
   E[n + e] = -emin_r; E[2 * n + e] = -emin_i;
-  E[3 * n + e] = SQ(hi_r); E[4 * n + e] = SQ(lo_r); E[5 * n + e] = SQ(hi_i); E[6 * n + e] = SQ(lo_i);) }
-else { LOOPS(TRAVEL PUFFS
+  E[3 * n + e] = SQ(hi_r); E[4 * n + e] = SQ(lo_r); E[5 * n + e] = SQ(hi_i); E[6 * n + e] = SQ(lo_i);
+"""
+
+_CONCENTRATION = r"""
   const float real = X[n + e] * half_sqrt_pi * width * (ERF(hi_r, X[3 * n + e]) - ERF(lo_r, X[4 * n + e]));
   const float image = X[2 * n + e] * half_sqrt_pi * width * (ERF(hi_i, X[5 * n + e]) - ERF(lo_i, X[6 * n + e]));
-  O[e] = norm_q / __builtin_sqrtf(vx * vy * vz) * (real + image);) }
+  O[e] = norm_q / __builtin_sqrtf(vx * vy * vz) * (real + image);
+"""
+
+_FOOTER = r"""
 #undef CLOSEST
 #undef ERF
 #undef ERF_T
@@ -127,20 +133,11 @@ if (npt >= nh) {{
 }}"""
 
 
-def _expand(source: str) -> str:
-    """Each LOOPS(body) of the source as _loops(body), with TRAVEL and PUFFS written out."""
-    source = source.replace("TRAVEL", _TRAVEL).replace("PUFFS", _PUFFS)
-    while "LOOPS(" in source:
-        start = source.index("LOOPS(") + len("LOOPS(")
-        depth, end = 1, start
-        while depth:
-            depth += {"(": 1, ")": -1}.get(source[end], 0)
-            end += 1
-        source = source[:start - len("LOOPS(")] + _loops(source[start:end - 1]) + source[end:]
-    return source
-
-
-_PASS = _expand(_PASS)
+_PASS = (_HEADER
+         + "if (stage == 0) {" + _loops(_TRAVEL + "E[e] = neg_cb * a0;") + "}\n"     # pass 0
+         + "else if (stage == 1) {" + _loops(_TRAVEL + _PUFFS + _EXPONENTS) + "}\n"   # pass 1
+         + "else {" + _loops(_TRAVEL + _PUFFS + _CONCENTRATION) + "}\n"             # pass 2
+         + _FOOTER)
 
 
 @wp.func_native(_PASS)
