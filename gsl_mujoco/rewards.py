@@ -93,10 +93,10 @@ def posterior_shift(particles_prev, weights_prev, particles, weights, order=None
     # the weights are normalised once for the 3 coordinates
     if same.any():
         signed = _normalised(w1[same], "w_a") - _normalised(w0[same], "w_b")
+        x = p1[same]
+        order_same = np.argsort(x, axis=1, kind="stable") if order is None else np.asarray(order)[same]
         for d in range(3):
-            x = p1[same, :, d]
-            order_d = np.argsort(x, axis=1, kind="stable") if order is None else np.asarray(order)[same, :, d]
-            out[same] += _sorted_w1(x, signed, order_d)
+            out[same] += _sorted_w1(x[:, :, d], signed, order_same[:, :, d])
     if moved.any():
         signed = np.concatenate([_normalised(w1[moved], "w_a"), -_normalised(w0[moved], "w_b")], axis=1)
         for d in range(3):
