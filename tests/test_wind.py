@@ -79,7 +79,7 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
         gpu.pressure.assign(start)
         before = cpu.pressure_residual()
         wp.launch(sor_solve_planes, dim=2, inputs=[cpu.pressure, cpu._rhs, cpu._mask, cpu._inv_diag,
-                                                   cpu._jk_parity, cpu._sor_scratch, cpu._inv_h2, cpu.cfg.sor_omega, 7])
+                                                   *cpu._sor_split, cpu._inv_h2, cpu.cfg.sor_omega, 7])
         for _ in range(7):
             for colour in (0, 1):
                 wp.launch(K.sor_sweep, dim=gpu._sor_dim,

@@ -4,26 +4,26 @@ updates of wind_kernels.divergence, sor_sweep and subtract_gradient, in the same
 same float32 arithmetic, so the fields are bit-identical to the GPU path's (tests/test_wind.py).
 
 Why native: Warp's CPU code indexes arrays through run-time strides, which keeps the compiler from
-vectorising. Here every kernel runs over whole x-planes as flat, unit-stride loops that vectorise;
-the first and last rows of a plane (y = 0 and y = ny - 1), whose -y or +y neighbour index is
-clamped, take a scalar loop. A +-z neighbour that falls in the next row has weight 0 (the ground is
-CLOSED, the sky OPEN). The face weights are decoded from the face mask (the bits times 1/h or
-1/h^2, the products the Warp kernels form). In the SOR:
+vectorising. Here the divergence and the gradient correction run over whole x-planes as flat,
+unit-stride loops that vectorise; the first and last rows of a plane (y = 0 and y = ny - 1), whose
+-y or +y neighbour index is clamped, take a scalar loop. A +-z neighbour that falls in the next row
+has weight 0 (the ground is CLOSED, the sky OPEN). The face weights are decoded from the face mask
+(the bits times 1/h or 1/h^2, the products the Warp kernels form).
 
-* every cell of the plane is computed and only the cells of the sweep's colour are kept, so the
-  loop has no stride 2 (the other half of the lanes is masked);
-* a cell of one colour reads only cells of the other colour, which the sweep does not change, so
-  the new values can go to a scratch row and be copied back after the loop; writing them in
-  place stalls every load that overlaps the last store (measured: 2x slower);
-* a world's working set (p, b, mask, 1/diag: 16 B per cell, 1 MB at 64x32x32) stays in a core's L2.
+The SOR runs in a colour-split layout (_SPLIT): each colour's cells of a row are contiguous, so a
+half-sweep computes only the cells of its colour, in unit-stride loops that read only the other
+colour (which it does not change) and so vectorise with the stores in place. p and b are split at
+the start of a solve and p merged back at its end (0.05 ms per world); the mask and 1/diag once per
+reset. A clamped neighbour (weight 0) is read from a different cell than in the natural layout; the
+product is still +-0, so a sum can differ at most in the sign of an all-zero sum. A world's working set (p, b, mask, 1/diag split: 16 B
+per cell, 1 MB at 64x32x32) stays in a core's L2.
 
-Measured on this project's 2-core CPU at 64x32x32, per world: the 25 SOR sweeps 2.3-2.8 ms against
-6.2-6.4 ms in Warp's kernel language (the two interleaved), the divergence 0.23 against 0.50 ms,
-the gradient correction 0.21 against 0.69 ms.
+Measured on this project's 2-core CPU at 64x32x32, per world: the 25 SOR sweeps 1.2-1.3 ms (2.3 ms
+with both colours computed in the natural layout and half the lanes kept, 6.2-6.4 ms in Warp's kernel
+language), the divergence 0.23 against 0.50 ms, the gradient correction 0.21 against 0.69 ms.
 """
 from __future__ import annotations
 
-import numpy as np
 import warp as wp
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
@@ -73,52 +73,78 @@ float* D = div.data + w * world;
   D[C] = m == 0 ? 0.0f : d; }
 """ + _every_cell("DIV_CELL")
 
-# `iterations` red-black SOR sweeps of L p = b (wind_kernels.sor_update), from the pressure p holds.
-_SOLVE = _GRID + r"""
-float* P = p.data + w * world;
-const float* Bw = b.data + w * world;
+# The colour-split layout of the SOR: colour c of row (i, j) holds the cells k = 2 m + s, m < nh,
+# s = (i + j + c) & 1. A cell's +-x and +-y neighbours are at the same (j, m) in the other colour's
+# planes and rows, its -z and +z neighbours at m - 1 + s and m + s of the other colour's row. Pads (odd
+# nz) and the guard before and after each colour (read by the -z of cell 0 and the +z of the last cell,
+# both with weight 0) hold 0 with 1/diag = 0, so they are never updated. EACH_SPLIT(COPY) calls
+# COPY(natural index, split index, c) for every cell, a row at a time (even k: colour (i + j) & 1).
+_SPLIT = _GRID + r"""
+const int nh = (nz + 1) / 2;
+const long hrow = nh, hplane = (long)ny * nh, hworld = (long)nx * hplane, part = hworld + 2;
+float* S = split.data + w * 6 * part;
+float* X[2] = {S + 1, S + part + 1};                  // p of each colour
+float* SB[2] = {S + 2 * part + 1, S + 3 * part + 1};  // b
+float* SD[2] = {S + 4 * part + 1, S + 5 * part + 1};  // 1 / diag
+int* MS[2] = {split_mask.data + w * 2 * part + 1, split_mask.data + w * 2 * part + part + 1};   // face mask
+#define EACH_SPLIT(COPY) \
+  for (int i = 0; i < nx; ++i) for (int j = 0; j < ny; ++j) { \
+    const long nat = i * plane + j * row, sp = i * hplane + j * hrow; const int c0 = (i + j) & 1; \
+    _Pragma("clang loop vectorize(assume_safety)") \
+    for (int m = 0; m < nz / 2; ++m) { COPY(nat + 2 * m, sp + m, c0) COPY(nat + 2 * m + 1, sp + m, 1 - c0) } \
+    if (nz & 1) COPY(nat + nz - 1, sp + nz / 2, c0) }
+"""
+
+# Once per reset: the face mask and 1/diag in the colour-split layout.
+_SPLIT_STATIC = _SPLIT + r"""
 const int* Mw = mask.data + w * world;
 const float* Dw = inv_diag.data + w * world;
-float* __restrict__ fresh = scratch.data + w * plane;
+#define STATIC_COPY(N, P, C) { SD[C][P] = Dw[N]; MS[C][P] = Mw[N]; }
+EACH_SPLIT(STATIC_COPY)
+#undef STATIC_COPY
+#undef EACH_SPLIT
+#undef BIT
+"""
+
+# `iterations` red-black SOR sweeps of L p = b (wind_kernels.sor_update), from the pressure p holds:
+# p and b into the split layout, the sweeps, p back.
+_SOLVE = _SPLIT + r"""
+float* P = p.data + w * world;
+const float* Bw = b.data + w * world;
+#define IN_COPY(N, Q, C) { X[C][Q] = P[N]; SB[C][Q] = Bw[N]; }
+#define OUT_COPY(N, Q, C) { P[N] = X[C][Q]; }
+EACH_SPLIT(IN_COPY)
 const float hx = inv_h2[0], hy = inv_h2[1], hz = inv_h2[2];
-#define SOR_ACC(M, PIM, PIP, PJM, PJP, PKM, PKP) \
-  (BIT(M, 0) * hx * (PIM) + BIT(M, 1) * hx * (PIP) + BIT(M, 2) * hy * (PJM) + BIT(M, 3) * hy * (PJP) \
-   + BIT(M, 4) * hz * (PKM) + BIT(M, 5) * hz * (PKP))
 for (int it = 0; it < iterations; ++it)
-  for (int colour = 0; colour < 2; ++colour)
+  for (int c = 0; c < 2; ++c)
     for (int i = 0; i < nx; ++i) {
-      float* __restrict__ pc = P + i * plane;
-      const float* __restrict__ pim = P + (i > 0 ? i - 1 : 0) * plane;
-      const float* __restrict__ pip = P + (i < nx - 1 ? i + 1 : nx - 1) * plane;
-      const float* __restrict__ bp = Bw + i * plane;
-      const int* __restrict__ mp = Mw + i * plane;
-      const float* __restrict__ dp = Dw + i * plane;
-      const int parity = (i + colour) & 1;
-      // rows 1 .. ny-2: the +-y and +-z neighbours are f +- row and f +- 1 (a +-z neighbour that
-      // falls in the next row has weight 0: the ground is CLOSED and the sky OPEN)
-      for (long f = row; f < plane - row; ++f) {
-        const int m = mp[f];
-        const float acc = SOR_ACC(m, pim[f], pip[f], pc[f - row], pc[f + row], pc[f - 1], pc[f + 1]);
-        const float old = pc[f];
-        const float upd = old + omega * ((acc - bp[f]) * dp[f] - old);
-        fresh[f] = (jk_parity[f] == parity && dp[f] > 0.0f) ? upd : old;
-      }
-      for (long f = row; f < plane - row; ++f) pc[f] = fresh[f];
-      for (int j = 0; j < ny; j += ny - 1) {
-        const long r = j * row, rm = (j > 0 ? j - 1 : 0) * row, rp = (j < ny - 1 ? j + 1 : ny - 1) * row;
-        for (int k = (i + j + colour) & 1; k < nz; k += 2) {
-          const long f = r + k;
-          if (dp[f] > 0.0f) {
-            const int m = mp[f];
-            const float acc = SOR_ACC(m, pim[f], pip[f], pc[rm + k], pc[rp + k], pc[r + (k > 0 ? k - 1 : 0)],
-                                      pc[r + (k < nz - 1 ? k + 1 : nz - 1)]);
-            const float old = pc[f];
-            pc[f] = old + omega * ((acc - bp[f]) * dp[f] - old);
-          }
+      const long pi = i * hplane, pim = (i > 0 ? i - 1 : 0) * hplane, pip = (i < nx - 1 ? i + 1 : nx - 1) * hplane;
+      for (int j = 0; j < ny; ++j) {
+        const long r = pi + j * hrow;
+        const float* O = X[1 - c];
+        const float *om = O + pim + j * hrow, *op = O + pip + j * hrow;
+        const float *ojm = O + pi + (j > 0 ? j - 1 : 0) * hrow, *ojp = O + pi + (j < ny - 1 ? j + 1 : ny - 1) * hrow;
+        const int s = (i + j + c) & 1;
+        const float *okm = O + r - 1 + s, *okp = O + r + s;
+        float* x = X[c] + r;
+        const float *bb = SB[c] + r, *dd = SD[c] + r;
+        const int* mm = MS[c] + r;
+        // colour c is written, only the other colour read: no two iterations touch the same cell
+#pragma clang loop vectorize(assume_safety)
+        for (int m = 0; m < nh; ++m) {
+          const int mk = mm[m];
+          const float acc = ((((BIT(mk, 0) * hx * om[m] + BIT(mk, 1) * hx * op[m]) + BIT(mk, 2) * hy * ojm[m])
+                              + BIT(mk, 3) * hy * ojp[m]) + BIT(mk, 4) * hz * okm[m]) + BIT(mk, 5) * hz * okp[m];
+          const float old = x[m];
+          const float upd = old + omega * ((acc - bb[m]) * dd[m] - old);
+          x[m] = dd[m] > 0.0f ? upd : old;
         }
       }
     }
-#undef SOR_ACC
+EACH_SPLIT(OUT_COPY)
+#undef IN_COPY
+#undef OUT_COPY
+#undef EACH_SPLIT
 #undef BIT
 """
 
@@ -155,20 +181,34 @@ def divergence_planes(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.in
     _divergence_world(u, mask, inv_h, div, wp.tid())
 
 
+@wp.func_native(_SPLIT_STATIC)
+def _split_static_world(mask: wp.array4d(dtype=wp.int32), inv_diag: wp.array4d(dtype=float),
+                        split: wp.array2d(dtype=float), split_mask: wp.array2d(dtype=wp.int32), w: int):
+    ...
+
+
+@wp.kernel
+def sor_split_static(mask: wp.array4d(dtype=wp.int32), inv_diag: wp.array4d(dtype=float),
+                     split: wp.array2d(dtype=float), split_mask: wp.array2d(dtype=wp.int32)):
+    """The face mask and 1/diag of world wp.tid() into sor_solve_planes' colour-split scratch (once
+    per reset; launch over nworld, CPU)."""
+    _split_static_world(mask, inv_diag, split, split_mask, wp.tid())
+
+
 @wp.func_native(_SOLVE)
 def _solve_world(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), mask: wp.array4d(dtype=wp.int32),
-                 inv_diag: wp.array4d(dtype=float), jk_parity: wp.array(dtype=wp.int32),
-                 scratch: wp.array2d(dtype=float), inv_h2: wp.vec3, omega: float, iterations: int, w: int):
+                 inv_diag: wp.array4d(dtype=float), split: wp.array2d(dtype=float),
+                 split_mask: wp.array2d(dtype=wp.int32), inv_h2: wp.vec3, omega: float, iterations: int, w: int):
     ...
 
 
 @wp.kernel
 def sor_solve_planes(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), mask: wp.array4d(dtype=wp.int32),
-                     inv_diag: wp.array4d(dtype=float), jk_parity: wp.array(dtype=wp.int32),
-                     scratch: wp.array2d(dtype=float), inv_h2: wp.vec3, omega: float, iterations: int):
-    """`iterations` red-black SOR sweeps of L p = b for world wp.tid() (launch over nworld, CPU):
-    jk_parity[j nz + k] = (j + k) & 1, scratch (nworld, ny nz); arrays contiguous."""
-    _solve_world(p, b, mask, inv_diag, jk_parity, scratch, inv_h2, omega, iterations, wp.tid())
+                     inv_diag: wp.array4d(dtype=float), split: wp.array2d(dtype=float),
+                     split_mask: wp.array2d(dtype=wp.int32), inv_h2: wp.vec3, omega: float, iterations: int):
+    """`iterations` red-black SOR sweeps of L p = b for world wp.tid() (launch over nworld, CPU), in the
+    colour-split scratch of sor_scratch() that sor_split_static filled; arrays contiguous."""
+    _solve_world(p, b, mask, inv_diag, split, split_mask, inv_h2, omega, iterations, wp.tid())
 
 
 @wp.func_native(_GRADIENT)
@@ -184,7 +224,10 @@ def subtract_gradient_planes(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=f
     _gradient_world(u, p, mask, inv_h, wp.tid())
 
 
-def jk_parity(ny: int, nz: int, device: str) -> wp.array:
-    """(j + k) & 1 over one x-plane, flattened, as sor_solve_planes reads it."""
-    j, k = np.meshgrid(np.arange(ny), np.arange(nz), indexing="ij")
-    return wp.array(((j + k) & 1).reshape(-1).astype(np.int32), dtype=wp.int32, device=device)
+def sor_scratch(nworld: int, grid: tuple, device: str) -> tuple:
+    """The colour-split scratch of sor_solve_planes: p, b and 1/diag of both colours (float) and the
+    face mask of both (int32), each colour nx ny ceil(nz / 2) cells between two guards, zeroed."""
+    nx, ny, nz = grid
+    part = nx * ny * ((nz + 1) // 2) + 2
+    return (wp.zeros((nworld, 6 * part), dtype=float, device=device),
+            wp.zeros((nworld, 2 * part), dtype=wp.int32, device=device))

@@ -105,8 +105,7 @@ class WindField:
         self._dim = (W, nx, ny, nz // self._per)
         if self._cpu_layout:
             self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
-            self._jk_parity = CPU.jk_parity(ny, nz, dev)
-            self._sor_scratch = wp.zeros((W, ny * nz), dtype=float, device=dev)
+            self._sor_split = CPU.sor_scratch(W, cfg.grid, dev)
         else:
             self._wxy = wp.zeros(self.shape, dtype=wp.vec4, device=dev)     # SOR weights
             self._wz = wp.zeros(self.shape, dtype=wp.vec4, device=dev)
@@ -172,6 +171,8 @@ class WindField:
         if self._cpu_layout:
             wp.launch(K.sor_inverse_diagonal, dim=self.shape, inputs=[self._mask, self._inv_h2],
                       outputs=[self._inv_diag], device=self.device)
+            wp.launch(CPU.sor_split_static, dim=self.nworld, inputs=[self._mask, self._inv_diag, *self._sor_split],
+                      device=self.device)
         else:
             wp.launch(K.sor_weights, dim=self.shape, inputs=[self._mask, self._inv_h2],
                       outputs=[self._wxy, self._wz], device=self.device)
@@ -269,8 +270,8 @@ class WindField:
             wp.launch(CPU.divergence_planes, dim=self.nworld, inputs=[self.velocity, self._mask, self._inv_h],
                       outputs=[self._rhs], device=dev)
             wp.launch(CPU.sor_solve_planes, dim=self.nworld,
-                      inputs=[self.pressure, self._rhs, self._mask, self._inv_diag, self._jk_parity,
-                              self._sor_scratch, self._inv_h2, cfg.sor_omega, cfg.sor_iterations], device=dev)
+                      inputs=[self.pressure, self._rhs, self._mask, self._inv_diag, *self._sor_split,
+                              self._inv_h2, cfg.sor_omega, cfg.sor_iterations], device=dev)
             wp.launch(CPU.subtract_gradient_planes, dim=self.nworld,
                       inputs=[self.velocity, self.pressure, self._mask, self._inv_h], device=dev)
             return
