@@ -5,9 +5,10 @@ order as wind_kernels.advect with grid.sample_vec3, so the field is bit-identica
 (tests/test_wind.py).
 
 Why native: as for projection_cpu.py, Warp's CPU code reads arrays through run-time strides; here the
-loop runs over contiguous z-columns of each world. The trilinear gathers do not vectorise, so the
-gain is smaller than the projection's. Measured on this project's 2-core CPU at 64x32x32, Euler,
-per world: 1.4-1.5 ms against 2.0 ms for wind_kernels.advect.
+loop runs over contiguous z-columns of each world, without branches, so the compiler vectorises it
+with gathers (-march=native, Warp's default CPU flags). Measured on this project's 2-core CPU
+(AVX-512) at 64x32x32, per world: Euler 0.56 ms, RK2 1.05 ms; the scalar native loop took 1.3 and
+3.1 ms, wind_kernels.advect 2.0 ms (Euler).
 """
 from __future__ import annotations
 
@@ -24,8 +25,8 @@ float* __restrict__ O = (float*)out.data + 3 * w * world;
 const float hx = h[0], hy = h[1], hz = h[2];
 const float mx = (float)(nx - 1), my = (float)(ny - 1), mz = (float)(nz - 1);
 const long di = 3 * plane, dj = 3 * row, dk = 3;
-// grid.sample_vec3: v = u at the point (px, py, pz), trilinear, clamped to the grid
-auto sample = [&](float px, float py, float pz, float* v) {
+// grid.sample_vec3: (v0, v1, v2) = u at the point (px, py, pz), trilinear, clamped to the grid
+auto sample = [&](float px, float py, float pz, float& v0, float& v1, float& v2) {
   const float x = wp::clamp(px / hx - 0.5f, 0.0f, mx);
   const float y = wp::clamp(py / hy - 0.5f, 0.0f, my);
   const float z = wp::clamp(pz / hz - 0.5f, 0.0f, mz);
@@ -34,30 +35,40 @@ auto sample = [&](float px, float py, float pz, float* v) {
   int k0 = (int)wp::floor(z); k0 = k0 < nz - 2 ? k0 : nz - 2;
   const float fx = x - (float)i0, fy = y - (float)j0, fz = z - (float)k0;
   const float* __restrict__ q = U + 3 * (i0 * plane + j0 * row + k0);
-  for (int a = 0; a < 3; ++a) {
+  auto lerp3 = [&](int a) {
     const float c00 = q[a] * (1.0f - fx) + q[di + a] * fx;
     const float c10 = q[dj + a] * (1.0f - fx) + q[di + dj + a] * fx;
     const float c01 = q[dk + a] * (1.0f - fx) + q[di + dk + a] * fx;
     const float c11 = q[dj + dk + a] * (1.0f - fx) + q[di + dj + dk + a] * fx;
     const float e0 = c00 * (1.0f - fy) + c10 * fy;
     const float e1 = c01 * (1.0f - fy) + c11 * fy;
-    v[a] = e0 * (1.0f - fz) + e1 * fz;
-  }
+    return e0 * (1.0f - fz) + e1 * fz;
+  };
+  v0 = lerp3(0); v1 = lerp3(1); v2 = lerp3(2);
 };
+// every cell is computed (obstacle cells backtrace their u = 0 to their own centre) and obstacle
+// cells then set to 0: a loop without branches, which vectorises with gathers
 for (int i = 0; i < nx; ++i)
-  for (int j = 0; j < ny; ++j)
+  for (int j = 0; j < ny; ++j) {
+    const long col = i * plane + j * row;
+    const float x = ((float)i + 0.5f) * hx, y = ((float)j + 0.5f) * hy;
+#pragma clang loop vectorize(assume_safety)
     for (int k = 0; k < nz; ++k) {
-      const long c = i * plane + j * row + k;
-      float* o = O + 3 * c;
-      if (S[c] != 0) { o[0] = 0.0f; o[1] = 0.0f; o[2] = 0.0f; continue; }
-      const float x = ((float)i + 0.5f) * hx, y = ((float)j + 0.5f) * hy, z = ((float)k + 0.5f) * hz;
-      float back[3] = {U[3 * c], U[3 * c + 1], U[3 * c + 2]};
+      const long c = col + k;
+      const float z = ((float)k + 0.5f) * hz;
+      float b0 = U[3 * c], b1 = U[3 * c + 1], b2 = U[3 * c + 2];
       if (rk2 != 0) {
         const float half = 0.5f * dt;
-        sample(x - half * back[0], y - half * back[1], z - half * back[2], back);
+        sample(x - half * b0, y - half * b1, z - half * b2, b0, b1, b2);
       }
-      sample(x - dt * back[0], y - dt * back[1], z - dt * back[2], o);
+      float v0, v1, v2;
+      sample(x - dt * b0, y - dt * b1, z - dt * b2, v0, v1, v2);
+      const bool fluid = S[c] == 0;
+      O[3 * c] = fluid ? v0 : 0.0f;
+      O[3 * c + 1] = fluid ? v1 : 0.0f;
+      O[3 * c + 2] = fluid ? v2 : 0.0f;
     }
+  }
 """
 
 
