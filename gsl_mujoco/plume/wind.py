@@ -36,7 +36,7 @@ from ..config import ConfigError, PlumeConfig, check_obstacles
 from ..config._validate import check_range
 from ..warp_util import resolve_device
 from . import wind_kernels as K
-from . import advection_cpu
+from . import advection_cpu, forcing_cpu
 from . import projection_cpu as CPU
 
 # Projections applied by reset() to the forced initial field, each cfg.sor_iterations sweeps
@@ -93,8 +93,9 @@ class WindField:
         self._res_sum = wp.zeros(W, dtype=float, device=dev)
         self._res_cells = wp.zeros(W, dtype=float, device=dev)
         # launch layout. "cpu": a whole column along z per thread (amortises per-thread cost), and the
-        # advection and the projection of a world in one thread, as native loops (advection_cpu.py,
-        # projection_cpu.py); "gpu": one cell per thread, one launch per SOR colour
+        # advection, the forcing and the projection of a world in one thread, as native loops
+        # (advection_cpu.py, forcing_cpu.py, projection_cpu.py); "gpu": one cell per thread, one
+        # launch per SOR colour
         layout = layout or ("cpu" if self.device == "cpu" else "gpu")
         if layout not in ("cpu", "gpu"):
             raise ConfigError(f"layout = {layout!r} is not one of ['cpu', 'gpu']")
@@ -247,6 +248,11 @@ class WindField:
     # ------------------------------------------------------------------------------------------
     def _force(self, src: wp.array, relax: float, keep: wp.array) -> None:
         """self.velocity <- forced, dragged (per-level factors keep), obstacle-zeroed src (may alias)."""
+        if self._cpu_layout:
+            wp.launch(forcing_cpu.force_planes, dim=self.nworld,
+                      inputs=[src, self._mean, self.solid, self._shear, keep, relax], outputs=[self.velocity],
+                      device=self.device)
+            return
         wp.launch(K.force, dim=self._dim, inputs=[src, self._mean, self.solid, self._shear, keep, relax, self._per],
                   outputs=[self.velocity], device=self.device)
 

@@ -1,0 +1,54 @@
+"""The CPU layout of the forcing (wind.py step 3) as a native C++ loop, one per world (Warp's
+func_native): u <- keep[k] (u + relax (shear[k] m - u)), 0 in obstacles. The same float32
+operations in the same order as wind_kernels.force, so the field is bit-identical to the GPU
+path's (tests/test_wind.py).
+
+Why native: as for projection_cpu.py, Warp's CPU code reads arrays through run-time strides; here
+the loop over each z-column is contiguous and vectorises. Measured on this project's 2-core CPU at
+64x32x32, per world: 0.07 ms against 0.37 ms for wind_kernels.force.
+"""
+from __future__ import annotations
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False, "optimization_level": 3})
+
+_FORCE = r"""
+const int nx = u.shape[1], ny = u.shape[2], nz = u.shape[3];
+const long columns = (long)nx * ny, world = columns * nz;
+const float* U = (const float*)u.data + 3 * w * world;
+const int* S = solid.data + w * world;
+float* O = (float*)out.data + 3 * w * world;
+const float m0 = mean.data[w][0], m1 = mean.data[w][1], m2 = mean.data[w][2];
+const float* sh = shear.data;
+const float* kp = keep.data;
+for (long col = 0; col < columns; ++col) {
+  const long c0 = col * nz;
+  // out may alias u: each cell is read before it is written, and by no other iteration
+#pragma clang loop vectorize(assume_safety)
+  for (int k = 0; k < nz; ++k) {
+    const long c = c0 + k;
+    const bool fluid = S[c] == 0;
+    const float v0 = U[3 * c], v1 = U[3 * c + 1], v2 = U[3 * c + 2];
+    O[3 * c] = fluid ? kp[k] * (v0 + relax * (sh[k] * m0 - v0)) : 0.0f;
+    O[3 * c + 1] = fluid ? kp[k] * (v1 + relax * (sh[k] * m1 - v1)) : 0.0f;
+    O[3 * c + 2] = fluid ? kp[k] * (v2 + relax * (sh[k] * m2 - v2)) : 0.0f;
+  }
+}
+"""
+
+
+@wp.func_native(_FORCE)
+def _force_world(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32),
+                 shear: wp.array(dtype=float), keep: wp.array(dtype=float), relax: float,
+                 out: wp.array4d(dtype=wp.vec3), w: int):
+    ...
+
+
+@wp.kernel
+def force_planes(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32),
+                 shear: wp.array(dtype=float), keep: wp.array(dtype=float), relax: float,
+                 out: wp.array4d(dtype=wp.vec3)):
+    """wind_kernels.force for world wp.tid() (launch over nworld, CPU); arrays contiguous, out may
+    alias u."""
+    _force_world(u, mean, solid, shear, keep, relax, out, wp.tid())
