@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import RewardConfig
+from .w1_native import sorted_w1_sum
 
 __all__ = ["wasserstein1_weighted", "wasserstein1_same_support", "posterior_shift", "r_emd", "r_prog",
            "r_safe", "r_step", "terminal_reward", "step_reward"]
@@ -42,21 +43,14 @@ def wasserstein1_weighted(x_a, w_a, x_b, w_b) -> np.ndarray:
     if x_a.shape[0] != x_b.shape[0]:
         raise ValueError(f"x_a has {x_a.shape[0]} worlds, x_b has {x_b.shape[0]}")
     signed = np.concatenate([_normalised(w_a, "w_a"), -_normalised(w_b, "w_b")], axis=1)
-    return _merged_w1(x_a, x_b, signed)
+    return _merged_w1(x_a[None], x_b[None], signed)
 
 
 def _merged_w1(x_a: np.ndarray, x_b: np.ndarray, signed: np.ndarray) -> np.ndarray:
-    """W1 of the points x_a and x_b (W, N) and (W, M) with signed = [w_a, -w_b] normalised (W, N+M)."""
-    z = np.concatenate([x_a, x_b], axis=1)
-    return _sorted_w1(z, signed, np.argsort(z, axis=1, kind="stable"))
-
-
-def _sorted_w1(z: np.ndarray, signed: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """sum_i |F_a(z_i) - F_b(z_i)| (z_{i+1} - z_i) over the support z (W, L) in the sort order `order`,
-    signed (W, L) the normalised weights of a minus those of b."""
-    z = np.take_along_axis(z, order, axis=1)
-    cdf_diff = np.cumsum(np.take_along_axis(signed, order, axis=1), axis=1)   # F_a - F_b at z_i
-    return np.sum(np.abs(cdf_diff[:, :-1]) * np.diff(z, axis=1), axis=1)
+    """Sum over d of the W1 of the points x_a[d] and x_b[d], (D, W, N) and (D, W, M), with signed =
+    [w_a, -w_b] normalised (W, N+M)."""
+    z = np.concatenate([x_a, x_b], axis=2)
+    return sorted_w1_sum(z, signed, np.argsort(z, axis=2, kind="stable"))
 
 
 def wasserstein1_same_support(x, w_a, w_b, order=None) -> np.ndarray:
@@ -71,7 +65,7 @@ def wasserstein1_same_support(x, w_a, w_b, order=None) -> np.ndarray:
         order = np.argsort(x, axis=1, kind="stable")
     elif np.shape(order) != x.shape:
         raise ValueError(f"order {np.shape(order)} must have the shape of x {x.shape}")
-    return _sorted_w1(x, _normalised(w_a, "w_a") - _normalised(w_b, "w_b"), order)
+    return sorted_w1_sum(x[None], _normalised(w_a, "w_a") - _normalised(w_b, "w_b"), np.asarray(order)[None])
 
 
 def posterior_shift(particles_prev, weights_prev, particles, weights, order=None) -> np.ndarray:
@@ -90,17 +84,16 @@ def posterior_shift(particles_prev, weights_prev, particles, weights, order=None
     out = np.zeros(p1.shape[0])
     same = np.all(p0 == p1, axis=(1, 2)) if p0.shape == p1.shape else np.zeros(p1.shape[0], bool)
     moved = ~same
-    # the weights are normalised once for the 3 coordinates
+    # the weights are normalised once for the 3 coordinates; coordinates lead: (3, W, N)
     if same.any():
         signed = _normalised(w1[same], "w_a") - _normalised(w0[same], "w_b")
-        x = p1[same]
-        order_same = np.argsort(x, axis=1, kind="stable") if order is None else np.asarray(order)[same]
-        for d in range(3):
-            out[same] += _sorted_w1(x[:, :, d], signed, order_same[:, :, d])
+        x = p1[same].transpose(2, 0, 1)
+        order_same = (np.argsort(x, axis=2, kind="stable") if order is None
+                      else np.asarray(order)[same].transpose(2, 0, 1))
+        out[same] = sorted_w1_sum(x, signed, order_same)
     if moved.any():
         signed = np.concatenate([_normalised(w1[moved], "w_a"), -_normalised(w0[moved], "w_b")], axis=1)
-        for d in range(3):
-            out[moved] += _merged_w1(p1[moved, :, d], p0[moved, :, d], signed)
+        out[moved] = _merged_w1(p1[moved].transpose(2, 0, 1), p0[moved].transpose(2, 0, 1), signed)
     return out
 
 

@@ -84,6 +84,29 @@ def test_posterior_shift_mixes_resampled_and_reweighted_worlds():
         posterior_shift(prev, w0[:, :10], now, w1)
 
 
+@pytest.mark.parametrize("worlds, support", [(1, 1), (1, 2), (3, 7), (2, 8), (5, 129), (3, 300), (4, 2000),
+                                              (2, 4000)])
+def test_native_w1_sum_is_numpy_bit_for_bit(worlds, support):
+    """w1_native.sorted_w1_sum gives the numbers of the numpy formula (gathers, cumsum, diff and
+    numpy's pairwise sum) over supports below, at and above numpy's pairwise block of 128, with ties."""
+    from gsl_mujoco.w1_native import sorted_w1_sum
+
+    rng = np.random.default_rng(worlds * 10_000 + support)
+    z = rng.normal(scale=30.0, size=(3, worlds, support))
+    z[:, :, : support // 4] = np.round(z[:, :, : support // 4])                 # ties
+    wa, wb = rng.random((2, worlds, support)) * 10.0 ** rng.uniform(-4, 0, (2, worlds, support))
+    signed = wa / wa.sum(axis=1, keepdims=True) - wb / wb.sum(axis=1, keepdims=True)
+    order = np.argsort(z, axis=2, kind="stable")
+    want = np.zeros(worlds)
+    for d in range(3):
+        zs = np.take_along_axis(z[d], order[d], axis=1)
+        cdf = np.cumsum(np.take_along_axis(signed, order[d], axis=1), axis=1)
+        want += np.sum(np.abs(cdf[:, :-1]) * np.diff(zs, axis=1), axis=1)
+    np.testing.assert_array_equal(sorted_w1_sum(z, signed, order), want)
+    with pytest.raises(ValueError, match="must be"):
+        sorted_w1_sum(z, signed[:, :-1], order)
+
+
 def test_r_emd_deadzone_gain_and_ceiling():
     cfg = RewardConfig(mu_w=0.5, delta_j=1.0, R_max=2.0)
     np.testing.assert_allclose(r_emd([0.5, 1.0, 3.0, 100.0], cfg), [0.0, 0.0, 1.0, 2.0])
