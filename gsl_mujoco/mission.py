@@ -182,7 +182,7 @@ class Mission:
         r_prev = self.vehicle.position.copy()
         pf = self.onboard.pf
         if self.onboard.use_pf:              # the posterior before this step, for R^W1 (Eq. r_emd)
-            particles_prev, weights_prev = pf.particles.copy(), pf.weights.copy()
+            particles_prev, weights_prev, order_prev = pf.particles.copy(), pf.weights.copy(), pf.axis_order.copy()
         u_safe, safety = self.onboard.act(actions, r_prev, self.obstacles[self.plume_of],
                                           self.counts[self.plume_of])
         learn_mask = (safety["phase"] == 1) & live
@@ -219,8 +219,8 @@ class Mission:
         moved = np.flatnonzero(live & (phase == 1)) if self.onboard.use_pf else np.array([], int)
         with t("reward_w1"):
             if moved.size:
-                delta_w1[moved] = posterior_shift(particles_prev[moved], weights_prev[moved],
-                                                  pf.particles[moved], pf.weights[moved], pf.axis_order[moved])
+                delta_w1[moved] = posterior_shift(particles_prev, weights_prev, pf.particles, pf.weights,
+                                                  pf.axis_order, order_prev, worlds=moved)
         u_s = u_safe - safety["u_blend"]
         reward, terms = step_reward(cfg, delta_w1, r_prev, r, theta, u_s, success, timeout, collision)
         reward = np.where(live, reward, 0.0)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import RewardConfig
-from .w1_native import sorted_w1_sum
+from .w1_native import merged_w1_sum, sorted_w1_sum
 
 __all__ = ["wasserstein1_weighted", "wasserstein1_same_support", "posterior_shift", "r_emd", "r_prog",
            "r_safe", "r_step", "terminal_reward", "step_reward"]
@@ -43,14 +43,12 @@ def wasserstein1_weighted(x_a, w_a, x_b, w_b) -> np.ndarray:
     if x_a.shape[0] != x_b.shape[0]:
         raise ValueError(f"x_a has {x_a.shape[0]} worlds, x_b has {x_b.shape[0]}")
     signed = np.concatenate([_normalised(w_a, "w_a"), -_normalised(w_b, "w_b")], axis=1)
-    return _merged_w1(x_a[None], x_b[None], signed)
+    return merged_w1_sum(x_a[:, :, None], _stable_sort(x_a)[:, :, None], x_b[:, :, None],
+                         _stable_sort(x_b)[:, :, None], signed)
 
 
-def _merged_w1(x_a: np.ndarray, x_b: np.ndarray, signed: np.ndarray) -> np.ndarray:
-    """Sum over d of the W1 of the points x_a[d] and x_b[d], (D, W, N) and (D, W, M), with signed =
-    [w_a, -w_b] normalised (W, N+M)."""
-    z = np.concatenate([x_a, x_b], axis=2)
-    return sorted_w1_sum(z, signed, np.argsort(z, axis=2, kind="stable"))
+def _stable_sort(x: np.ndarray) -> np.ndarray:
+    return np.argsort(x, axis=1, kind="stable")
 
 
 def wasserstein1_same_support(x, w_a, w_b, order=None) -> np.ndarray:
@@ -62,38 +60,45 @@ def wasserstein1_same_support(x, w_a, w_b, order=None) -> np.ndarray:
     if x.ndim != 2 or w_a.shape != x.shape or w_b.shape != x.shape:
         raise ValueError(f"x {x.shape}, w_a {w_a.shape} and w_b {w_b.shape} must have the same shape (W, N)")
     if order is None:
-        order = np.argsort(x, axis=1, kind="stable")
+        order = _stable_sort(x)
     elif np.shape(order) != x.shape:
         raise ValueError(f"order {np.shape(order)} must have the shape of x {x.shape}")
-    return sorted_w1_sum(x[None], _normalised(w_a, "w_a") - _normalised(w_b, "w_b"), np.asarray(order)[None])
+    return sorted_w1_sum(x[:, :, None], np.asarray(order)[:, :, None], _normalised(w_a, "w_a") - _normalised(w_b, "w_b"))
 
 
-def posterior_shift(particles_prev, weights_prev, particles, weights, order=None) -> np.ndarray:
-    """Delta W1 of Eq. (r_emd): the sum over the 3 coordinates of the marginal W1 shift [m] -> (W,).
+def posterior_shift(particles_prev, weights_prev, particles, weights, order=None, order_prev=None,
+                    worlds=None) -> np.ndarray:
+    """Delta W1 of Eq. (r_emd): the sum over the 3 coordinates of the marginal W1 shift [m] -> (n,)
+    for the worlds (n,) (all W if None; the arrays are not copied for them).
 
-    particles_prev (W, N, 3), weights_prev (W, N); particles (W, M, 3), weights (W, M). Worlds whose
-    particles did not move (no resampling this step) take the same-support form; order (W, M, 3),
-    optional, is the stable argsort of `particles` per coordinate (ParticleFilter.axis_order).
+    particles_prev (W, N, 3), weights_prev (W, N); particles (W, M, 3), weights (W, M), all finite.
+    Worlds whose particles did not move (no resampling this step) take the same-support form. order
+    (W, M, 3) and order_prev (W, N, 3), optional, are the stable argsorts of `particles` and
+    `particles_prev` along axis 1 (ParticleFilter.axis_order now and before the update): with them
+    no world sorts.
     """
     p0, p1 = np.asarray(particles_prev, dtype=np.float64), np.asarray(particles, dtype=np.float64)
-    if p0.ndim != 3 or p1.ndim != 3 or p0.shape[2] != 3 or p1.shape[2] != 3:
-        raise ValueError(f"particles must be (W, N, 3); got {p0.shape} and {p1.shape}")
+    if p0.ndim != 3 or p1.ndim != 3 or p0.shape[2] != 3 or p1.shape[2] != 3 or p0.shape[0] != p1.shape[0]:
+        raise ValueError(f"particles must be (W, N, 3) with the same W; got {p0.shape} and {p1.shape}")
     w0, w1 = np.asarray(weights_prev, dtype=np.float64), np.asarray(weights, dtype=np.float64)
     if w0.shape != p0.shape[:2] or w1.shape != p1.shape[:2]:
         raise ValueError(f"weights {w0.shape}, {w1.shape} must be (W, N) for particles {p0.shape}, {p1.shape}")
-    out = np.zeros(p1.shape[0])
-    same = np.all(p0 == p1, axis=(1, 2)) if p0.shape == p1.shape else np.zeros(p1.shape[0], bool)
-    moved = ~same
-    # the weights are normalised once for the 3 coordinates; coordinates lead: (3, W, N)
+    for name, o, p in (("order", order, p1), ("order_prev", order_prev, p0)):
+        if o is not None and np.shape(o) != p.shape:
+            raise ValueError(f"{name} {np.shape(o)} must have the shape of its particles {p.shape}")
+    order = _stable_sort(p1) if order is None else order
+    rows = np.arange(p1.shape[0]) if worlds is None else np.asarray(worlds, dtype=np.int64).reshape(-1)
+    out = np.zeros(rows.size)
+    same = (np.all(p0[rows] == p1[rows], axis=(1, 2)) if p0.shape == p1.shape else np.zeros(rows.size, bool))
+    # the weights are normalised once for the 3 coordinates
     if same.any():
-        signed = _normalised(w1[same], "w_a") - _normalised(w0[same], "w_b")
-        x = p1[same].transpose(2, 0, 1)
-        order_same = (np.argsort(x, axis=2, kind="stable") if order is None
-                      else np.asarray(order)[same].transpose(2, 0, 1))
-        out[same] = sorted_w1_sum(x, signed, order_same)
-    if moved.any():
+        kept = rows[same]
+        out[same] = sorted_w1_sum(p1, order, _normalised(w1[kept], "w_a") - _normalised(w0[kept], "w_b"), kept)
+    if not same.all():
+        moved = rows[~same]
         signed = np.concatenate([_normalised(w1[moved], "w_a"), -_normalised(w0[moved], "w_b")], axis=1)
-        out[moved] = _merged_w1(p1[moved].transpose(2, 0, 1), p0[moved].transpose(2, 0, 1), signed)
+        out[~same] = merged_w1_sum(p1, order, p0, _stable_sort(p0) if order_prev is None else order_prev,
+                                   signed, moved)
     return out
 
 

@@ -16,11 +16,12 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
-_W1 = r"""
+# numpy's pairwise summation (numpy/_core/src/umath/loops_utils.h.src, PW_BLOCKSIZE 128), then one
+# world's W1 summed over the coordinates: NEXT(d, i) sets x and s to the value and signed weight of
+# the i-th point of coordinate d in sorted order; the loop accumulates the CDF difference and the
+# products |F_a - F_b| (z_{i+1} - z_i) in numpy's order.
+_PRELUDE = r"""
 #pragma clang fp contract(off)
-const long D = z.shape[0], n = z.shape[1], L = z.shape[2];
-double* buf = scratch.data;
-// numpy's pairwise summation (numpy/_core/src/umath/loops_utils.h.src, PW_BLOCKSIZE 128)
 auto pairwise = [](auto& self, const double* a, long m) -> double {
   if (m < 8) {
     double res = 0.0;
@@ -41,54 +42,137 @@ auto pairwise = [](auto& self, const double* a, long m) -> double {
   m2 -= m2 % 8;
   return self(self, a, m2) + self(self, a + m2, m - m2);
 };
-for (long w = 0; w < n; ++w) {
-  const double* s = weights.data + w * L;
-  double total = 0.0;
-  for (long d = 0; d < D; ++d) {
-    const double* x = z.data + (d * n + w) * L;
-    const wp::int64* o = order.data + (d * n + w) * L;
-    double cdf = s[o[0]], prev = x[o[0]];
-    for (long i = 0; i + 1 < L; ++i) {
-      const double next = x[o[i + 1]];
-      buf[i] = __builtin_fabs(cdf) * (next - prev);   // |F_a - F_b| (z_{i+1} - z_i)
-      prev = next;
-      cdf = cdf + s[o[i + 1]];
-    }
-    total = total + pairwise(pairwise, buf, L - 1);
-  }
-  out.data[w] = total;
+double* buf = scratch.data;
+#define W1_OF_WORLD(W, D, L, NEXT) { \
+  double total = 0.0; \
+  for (long d = 0; d < (D); ++d) { \
+    double x, s; \
+    NEXT(d, 0) \
+    double cdf = s, prev = x; \
+    for (long i = 0; i + 1 < (L); ++i) { \
+      NEXT(d, i + 1) \
+      buf[i] = __builtin_fabs(cdf) * (x - prev); \
+      prev = x; \
+      cdf = cdf + s; \
+    } \
+    total = total + pairwise(pairwise, buf, (L) - 1); \
+  } \
+  out.data[W] = total; }
+"""
+
+# one support in a given sort order; points (W, L, D), the worlds rows[r] -> out[r]
+_SORTED = _PRELUDE + r"""
+const long L = z.shape[1], D = z.shape[2], n = rows.shape[0];
+for (long r = 0; r < n; ++r) {
+  const long w = rows.data[r];
+  const double* sw = weights.data + r * L;
+  const double* zw = z.data + w * L * D;
+  const wp::int64* ow = order.data + w * L * D;
+#define SORTED_NEXT(d, i) { const long k = ow[(i) * D + (d)]; x = zw[k * D + (d)]; s = sw[k]; }
+  W1_OF_WORLD(r, D, L, SORTED_NEXT)
+}
+"""
+
+# two supports a (N points) and b (M), each in its own sort order, merged as the stable argsort of
+# their concatenation orders them: by value, ties a before b
+_MERGED = _PRELUDE + r"""
+const long N = za.shape[1], M = zb.shape[1], D = za.shape[2], L = N + M, n = rows.shape[0];
+for (long r = 0; r < n; ++r) {
+  const long w = rows.data[r];
+  const double* sw = weights.data + r * L;
+  const double *xa_w = za.data + w * N * D, *xb_w = zb.data + w * M * D;
+  const wp::int64 *oa_w = oa.data + w * N * D, *ob_w = ob.data + w * M * D;
+  long ia = 0, ib = 0;
+#define MERGED_NEXT(d, i) { \
+    if ((i) == 0) { ia = 0; ib = 0; } \
+    const long ka = ia < N ? oa_w[ia * D + (d)] : 0, kb = ib < M ? ob_w[ib * D + (d)] : 0; \
+    const double xa = xa_w[ka * D + (d)], xb = xb_w[kb * D + (d)]; \
+    if (ib >= M || (ia < N && xa <= xb)) { x = xa; s = sw[ka]; ++ia; } \
+    else { x = xb; s = sw[N + kb]; ++ib; } }
+  W1_OF_WORLD(r, D, L, MERGED_NEXT)
 }
 """
 
 
-@wp.func_native(_W1)
-def _w1(z: wp.array3d(dtype=wp.float64), weights: wp.array2d(dtype=wp.float64),
-        order: wp.array3d(dtype=wp.int64), scratch: wp.array(dtype=wp.float64), out: wp.array(dtype=wp.float64)):
+@wp.func_native(_SORTED)
+def _w1_sorted(z: wp.array3d(dtype=wp.float64), order: wp.array3d(dtype=wp.int64), rows: wp.array(dtype=wp.int64),
+               weights: wp.array2d(dtype=wp.float64), scratch: wp.array(dtype=wp.float64),
+               out: wp.array(dtype=wp.float64)):
     ...
 
 
 @wp.kernel
-def _w1_kernel(z: wp.array3d(dtype=wp.float64), weights: wp.array2d(dtype=wp.float64),
-               order: wp.array3d(dtype=wp.int64), scratch: wp.array(dtype=wp.float64),
-               out: wp.array(dtype=wp.float64)):
-    _w1(z, weights, order, scratch, out)
+def _w1_sorted_kernel(z: wp.array3d(dtype=wp.float64), order: wp.array3d(dtype=wp.int64),
+                      rows: wp.array(dtype=wp.int64), weights: wp.array2d(dtype=wp.float64),
+                      scratch: wp.array(dtype=wp.float64), out: wp.array(dtype=wp.float64)):
+    _w1_sorted(z, order, rows, weights, scratch, out)
 
 
-def sorted_w1_sum(z: np.ndarray, signed: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """Sum over d of the W1 over the support z[d] in the sort order order[d]: z (D, W, L) float64,
-    signed (W, L) float64 (normalised weights of a minus those of b), order (D, W, L) the sort of each
-    z[d] along its last axis -> (W,) float64, numpy's numbers for ((0 + W1_0) + W1_1) + ... with
-    W1_d = np.sum(np.abs(np.cumsum(signed[order[d]])[:-1]) * np.diff(z[d][order[d]]))."""
-    z = np.ascontiguousarray(z, dtype=np.float64)
-    signed = np.ascontiguousarray(signed, dtype=np.float64)
-    order = np.ascontiguousarray(order, dtype=np.int64)
-    D, W, L = z.shape
-    if signed.shape != (W, L) or order.shape != z.shape or L < 1:
-        raise ValueError(f"z {z.shape}, signed {signed.shape} and order {order.shape} must be (D, W, L), "
-                         f"(W, L) and (D, W, L) with L >= 1")
-    out = np.empty(W)
-    scratch = np.empty(max(L - 1, 1))
-    arrays = [wp.array(a, dtype=wp.float64 if a.dtype == np.float64 else wp.int64, device="cpu", copy=False)
-              for a in (z, signed, order, scratch, out)]
-    wp.launch(_w1_kernel, dim=1, inputs=arrays, device="cpu")
+@wp.func_native(_MERGED)
+def _w1_merged(za: wp.array3d(dtype=wp.float64), oa: wp.array3d(dtype=wp.int64), zb: wp.array3d(dtype=wp.float64),
+               ob: wp.array3d(dtype=wp.int64), rows: wp.array(dtype=wp.int64), weights: wp.array2d(dtype=wp.float64),
+               scratch: wp.array(dtype=wp.float64), out: wp.array(dtype=wp.float64)):
+    ...
+
+
+@wp.kernel
+def _w1_merged_kernel(za: wp.array3d(dtype=wp.float64), oa: wp.array3d(dtype=wp.int64),
+                      zb: wp.array3d(dtype=wp.float64), ob: wp.array3d(dtype=wp.int64),
+                      rows: wp.array(dtype=wp.int64), weights: wp.array2d(dtype=wp.float64),
+                      scratch: wp.array(dtype=wp.float64), out: wp.array(dtype=wp.float64)):
+    _w1_merged(za, oa, zb, ob, rows, weights, scratch, out)
+
+
+def _launch(kernel, arrays: list, support: int) -> np.ndarray:
+    """Run `kernel` on the contiguous numpy arrays (float64 or int64) plus scratch and an output of
+    one value per row (arrays[-1], signed, has one row per output)."""
+    out = np.empty(arrays[-1].shape[0])
+    arrays = arrays + [np.empty(max(support - 1, 1)), out]
+    wp.launch(kernel, dim=1, device="cpu",
+              inputs=[wp.array(a, dtype=wp.float64 if a.dtype == np.float64 else wp.int64, device="cpu", copy=False)
+                      for a in arrays])
     return out
+
+
+def sorted_w1_sum(z: np.ndarray, order: np.ndarray, signed: np.ndarray, rows=None) -> np.ndarray:
+    """Sum over the coordinates d of the W1 over the support z[w, :, d] in the sort order order[w, :, d],
+    for the worlds w = rows[r] (all if None): z (W, L, D) float64, order (W, L, D) the stable sort of
+    z along axis 1, signed (n, L) float64 (for each row, the normalised weights of a minus those of
+    b) -> (n,) float64: numpy's numbers for ((0 + W1_0) + W1_1) + ... with
+    W1_d = np.sum(np.abs(np.cumsum(signed[r][o])[:-1]) * np.diff(z[w, o, d])), o = order[w, :, d]."""
+    z, order, signed = _contiguous(z, order, signed)
+    W, L, D = z.shape
+    rows = _rows(rows, W)
+    if order.shape != z.shape or signed.shape != (rows.size, L) or L < 1:
+        raise ValueError(f"z {z.shape}, order {order.shape} and signed {signed.shape} must be (W, L, D), "
+                         f"(W, L, D) and (rows, L) with L >= 1")
+    return _launch(_w1_sorted_kernel, [z, order, rows, signed], L)
+
+
+def merged_w1_sum(z_a: np.ndarray, order_a: np.ndarray, z_b: np.ndarray, order_b: np.ndarray,
+                  signed: np.ndarray, rows=None) -> np.ndarray:
+    """sorted_w1_sum over the merged supports [z_a, z_b] (concatenated along axis 1) in their stable
+    sort, without sorting them: z_a (W, N, D) and z_b (W, M, D) finite, each in its own stable sort
+    order_a, order_b along axis 1; signed (n, N+M) -> (n,) float64, the same bits."""
+    z_a, order_a, z_b, order_b, signed = _contiguous(z_a, order_a, z_b, order_b, signed)
+    W, N, D = z_a.shape
+    M = z_b.shape[1]
+    rows = _rows(rows, W)
+    if (order_a.shape != z_a.shape or (z_b.shape[0], z_b.shape[2]) != (W, D) or order_b.shape != z_b.shape
+            or signed.shape != (rows.size, N + M)):
+        raise ValueError(f"z_a {z_a.shape}, order_a {order_a.shape}, z_b {z_b.shape}, order_b {order_b.shape} "
+                         f"and signed {signed.shape} must be (W, N, D), (W, N, D), (W, M, D), (W, M, D), (rows, N+M)")
+    return _launch(_w1_merged_kernel, [z_a, order_a, z_b, order_b, rows, signed], N + M)
+
+
+def _rows(rows, W: int) -> np.ndarray:
+    rows = np.arange(W, dtype=np.int64) if rows is None else np.ascontiguousarray(rows, dtype=np.int64).reshape(-1)
+    if rows.size and (rows.min() < 0 or rows.max() >= W):
+        raise ValueError(f"rows {rows.tolist()} must index the {W} worlds")
+    return rows
+
+
+def _contiguous(*arrays) -> list:
+    """C-contiguous copies (where needed): integer arrays as int64, the others as float64."""
+    return [np.ascontiguousarray(a, dtype=np.int64 if np.issubdtype(np.asarray(a).dtype, np.integer) else np.float64)
+            for a in arrays]

@@ -70,8 +70,14 @@ def test_posterior_shift_mixes_resampled_and_reweighted_worlds():
     want = sum(wasserstein1_weighted(now[:, :, d], w1, prev[:, :, d], w0) for d in range(3))
     np.testing.assert_allclose(posterior_shift(prev, w0, now, w1), want, rtol=1e-10, atol=1e-14)
     # a held sort of the current particles (ParticleFilter.axis_order) gives the same shift, bit for bit
-    order = np.argsort(now, axis=1, kind="stable")
+    order, order_prev = (np.argsort(p, axis=1, kind="stable") for p in (now, prev))
     np.testing.assert_array_equal(posterior_shift(prev, w0, now, w1, order), posterior_shift(prev, w0, now, w1))
+    np.testing.assert_array_equal(posterior_shift(prev, w0, now, w1, order, order_prev),
+                                  posterior_shift(prev, w0, now, w1))
+    with pytest.raises(ValueError, match="order_prev"):
+        posterior_shift(prev, w0, now, w1, order, order_prev[:, :10])
+    np.testing.assert_array_equal(posterior_shift(prev, w0, now, w1, worlds=[2, 1]),
+                                  posterior_shift(prev, w0, now, w1)[[2, 1]])
     with pytest.raises(ValueError, match="order"):
         wasserstein1_same_support(now[:, :, 0], w0, w1, order[:, :10, 0])
     # the weights are normalised once for the 3 coordinates: the same bits as the per-coordinate forms
@@ -87,24 +93,37 @@ def test_posterior_shift_mixes_resampled_and_reweighted_worlds():
 @pytest.mark.parametrize("worlds, support", [(1, 1), (1, 2), (3, 7), (2, 8), (5, 129), (3, 300), (4, 2000),
                                               (2, 4000)])
 def test_native_w1_sum_is_numpy_bit_for_bit(worlds, support):
-    """w1_native.sorted_w1_sum gives the numbers of the numpy formula (gathers, cumsum, diff and
-    numpy's pairwise sum) over supports below, at and above numpy's pairwise block of 128, with ties."""
-    from gsl_mujoco.w1_native import sorted_w1_sum
+    """w1_native.sorted_w1_sum, and merged_w1_sum over the support cut in two, give the numbers of the
+    numpy formula (gathers, cumsum, diff and numpy's pairwise sum) over supports below, at and above
+    numpy's pairwise block of 128, with ties."""
+    from gsl_mujoco.w1_native import merged_w1_sum, sorted_w1_sum
 
     rng = np.random.default_rng(worlds * 10_000 + support)
-    z = rng.normal(scale=30.0, size=(3, worlds, support))
-    z[:, :, : support // 4] = np.round(z[:, :, : support // 4])                 # ties
+    z = rng.normal(scale=30.0, size=(worlds, support, 3))
+    z[:, : support // 4] = np.round(z[:, : support // 4])                       # ties
     wa, wb = rng.random((2, worlds, support)) * 10.0 ** rng.uniform(-4, 0, (2, worlds, support))
     signed = wa / wa.sum(axis=1, keepdims=True) - wb / wb.sum(axis=1, keepdims=True)
-    order = np.argsort(z, axis=2, kind="stable")
+    sort = lambda x: np.argsort(x, axis=1, kind="stable")
+    order = sort(z)
     want = np.zeros(worlds)
     for d in range(3):
-        zs = np.take_along_axis(z[d], order[d], axis=1)
-        cdf = np.cumsum(np.take_along_axis(signed, order[d], axis=1), axis=1)
+        zs = np.take_along_axis(z[:, :, d], order[:, :, d], axis=1)
+        cdf = np.cumsum(np.take_along_axis(signed, order[:, :, d], axis=1), axis=1)
         want += np.sum(np.abs(cdf[:, :-1]) * np.diff(zs, axis=1), axis=1)
-    np.testing.assert_array_equal(sorted_w1_sum(z, signed, order), want)
+    np.testing.assert_array_equal(sorted_w1_sum(z, order, signed), want)
+    rows = np.arange(worlds)[::-2]                                  # a subset of the worlds, in any order
+    np.testing.assert_array_equal(sorted_w1_sum(z, order, signed[rows], rows), want[rows])
     with pytest.raises(ValueError, match="must be"):
-        sorted_w1_sum(z, signed[:, :-1], order)
+        sorted_w1_sum(z, order, signed[:, :-1])
+    with pytest.raises(ValueError, match="rows"):
+        sorted_w1_sum(z, order, signed, np.arange(worlds) + 1)
+    # the same support as two halves, each in its own stable sort, merged (ties across the halves too)
+    if support >= 2:
+        z_a, z_b = z[:, : support // 2], z[:, support // 2:]
+        np.testing.assert_array_equal(merged_w1_sum(z_a, sort(z_a), z_b, sort(z_b), signed), want)
+        np.testing.assert_array_equal(merged_w1_sum(z_a, sort(z_a), z_b, sort(z_b), signed[rows], rows), want[rows])
+        with pytest.raises(ValueError, match="must be"):
+            merged_w1_sum(z_a, sort(z_a), z_b, sort(z_b), signed[:, 1:])
 
 
 def test_r_emd_deadzone_gain_and_ceiling():
