@@ -133,10 +133,13 @@ class ForwardModel:
     def predict(self, points, wind, hypotheses) -> np.ndarray:
         """points (W,N,3), wind (W,3) or (W,N,3), hypotheses (W,H,3) -> C (W,H,N) [kg/m^3]."""
         r, u, th = self._inputs(points, wind, hypotheses)
-        if self.cfg.backend == "warp":
+        if self.cfg.backend == "warp":                               # one upload for the three inputs
+            n = r.shape[0] * r.shape[1]
+            packed = self._vec3(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]))
+            views = [packed[:n].reshape(r.shape[:2]), packed[n:2 * n].reshape(r.shape[:2]),
+                     packed[2 * n:].reshape(th.shape[:2])]
             out = wp.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=float, device=self.device)
-            wp.launch(K.predict, dim=out.shape, inputs=[self._vec3(r), self._vec3(u), self._vec3(th), self.params],
-                      outputs=[out], device=self.device)
+            wp.launch(K.predict, dim=out.shape, inputs=views + [self.params], outputs=[out], device=self.device)
             return out.numpy().astype(np.float64)
         u = self._floor_speed(np.asarray(u)[:, None])                 # (W,1,N,3)
         axes = lambda x: [np.ascontiguousarray(x[..., i]) for i in range(3)]   # (W,1,N) each, unit stride
@@ -195,10 +198,14 @@ class ForwardModel:
         """cache[rows[i], h, slots[i]] = C(points[i]; hypotheses[h]) in wind[i]: points, wind (n,3),
         rows, slots (n,) ints, hypotheses a device vec3 array (H,) (e.g. from self.vectors)."""
         rows, slots = (np.asarray(a, dtype=np.int32).reshape(-1) for a in (rows, slots))
-        pts, u = self._vectors_pair(points, wind, rows.size)
-        wp.launch(K.predict_into, dim=(rows.size, hypotheses.shape[0]),
-                  inputs=[pts, u, hypotheses, wp.array(rows, dtype=int, device=self.device),
-                          wp.array(slots, dtype=int, device=self.device), self.params],
+        n = rows.size
+        pts, u = (np.asarray(a, dtype=np.float32) for a in (points, wind))
+        if pts.shape != (n, 3) or u.shape != (n, 3):
+            raise ValueError(f"points {pts.shape} and wind {u.shape} must be ({n}, 3)")
+        vectors = self._vec3(np.concatenate([pts, u]))                  # one upload each for floats and ints
+        indices = wp.array(np.concatenate([rows, slots]), dtype=int, device=self.device)
+        wp.launch(K.predict_into, dim=(n, hypotheses.shape[0]),
+                  inputs=[vectors[:n], vectors[n:], hypotheses, indices[:n], indices[n:], self.params],
                   outputs=[cache], device=self.device)
 
     def cached_correlation(self, cache: wp.array, rows, window: wp.array, eps_mle: float,
@@ -219,13 +226,6 @@ class ForwardModel:
         return self._vec3(np.asarray(x, dtype=np.float32).reshape(-1, 3))
 
     # --- conversions ---
-    def _vectors_pair(self, points, wind, n: int) -> tuple:
-        pts = np.asarray(points, dtype=np.float32)
-        u = np.asarray(wind, dtype=np.float32)
-        if pts.shape != (n, 3) or u.shape != (n, 3):
-            raise ValueError(f"points {pts.shape} and wind {u.shape} must be ({n}, 3)")
-        return self._vec3(pts), self._vec3(u)
-
     @staticmethod
     def _inputs(points, wind, hypotheses) -> tuple:
         """float32 points (W,N,3), per-point wind (W,N,3) and hypotheses (W,H,3), shapes checked."""
