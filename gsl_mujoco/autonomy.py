@@ -163,8 +163,8 @@ class Onboard:
             else:
                 self.theta_hat, self.w_fuse = theta_mle, np.zeros(self.nworld)
 
-        def conc_fn(points, theta):
-            return self.forward.at(points, u_f, theta)
+        def conc_fn(points, thetas):
+            return self.forward.predict(points, u_f, thetas)
 
         with t("gramian_planner"):
             self.gramian.update(conc_fn, r, self.theta_hat, active=tracking & active)

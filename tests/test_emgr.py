@@ -10,24 +10,24 @@ SIG = np.array([6.0, 3.0, 2.0])       # widths of the analytic plume [m]
 AMP = 2e-3                            # peak concentration [kg/m^3]
 
 
-def gauss(points, theta):
-    """C(r; theta) = AMP exp(-sum (r - theta)^2 / (2 SIG^2)); points (W,P,3), theta (W,3) -> (W,P)."""
-    d = (points - theta[:, None, :]) / SIG
+def gauss(points, thetas):
+    """C(r; theta) = AMP exp(-sum (r - theta)^2 / (2 SIG^2)); points (W,P,3), thetas (W,H,3) -> (W,H,P)."""
+    d = (points[:, None, :, :] - thetas[:, :, None, :]) / SIG
     return AMP * np.exp(-0.5 * np.sum(d * d, axis=-1))
 
 
 def gauss_grad_r(points, theta):
     """Analytic dC/dr (W,P,3) = -dC/dtheta."""
-    return -gauss(points, theta)[..., None] * (points - theta[:, None, :]) / SIG ** 2
+    return -gauss(points, theta[:, None, :])[:, 0, :, None] * (points - theta[:, None, :]) / SIG ** 2
 
 
 def test_sensitivity_is_exact_for_quadratic_in_theta():
     b = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, -0.3], [0.0, -0.3, 3.0]])
     a = np.array([0.1, -0.2, 0.4])
 
-    def quad(points, theta):
-        return np.broadcast_to((theta @ a + np.einsum("wi,ij,wj->w", theta, b, theta))[:, None],
-                               points.shape[:2]).copy()
+    def quad(points, thetas):
+        value = thetas @ a + np.einsum("whi,ij,whj->wh", thetas, b, thetas)               # (W,H)
+        return np.broadcast_to(value[:, :, None], thetas.shape[:2] + points.shape[1:2]).copy()
 
     theta = np.array([[1.0, 2.0, 3.0], [-1.0, 0.5, 0.0]])
     r = np.zeros((2, 3))
@@ -66,13 +66,13 @@ def test_forgetting_and_cumulative_arithmetic():
     th = np.ones((2, 3))
     outer = g[:, :, None] * g[:, None, :]
     for k in range(1, 8):
-        w = gram.update(lambda p, t: np.broadcast_to(np.sum(t * g, axis=1)[:, None], p.shape[:2]), r, th)
+        w = gram.update(lambda p, t: np.broadcast_to(np.sum(t * g[:, None, :], axis=2)[:, :, None], t.shape[:2] + p.shape[1:2]), r, th)
         np.testing.assert_allclose(w, outer * (1 - 0.9 ** k) / (1 - 0.9), rtol=1e-12)
         np.testing.assert_allclose(gram.Wc, outer * k, rtol=1e-12)
         np.testing.assert_allclose(gram.local, outer, rtol=1e-12)
     # inactive worlds keep their Gramians (no decay, no accumulation)
     before = gram.W.copy(), gram.Wc.copy()
-    gram.update(lambda p, t: np.broadcast_to(np.sum(t * g, axis=1)[:, None], p.shape[:2]), r, th,
+    gram.update(lambda p, t: np.broadcast_to(np.sum(t * g[:, None, :], axis=2)[:, :, None], t.shape[:2] + p.shape[1:2]), r, th,
                 active=np.array([False, True]))
     np.testing.assert_array_equal(gram.W[0], before[0][0])
     np.testing.assert_allclose(gram.W[1], 0.9 * before[0][1] + outer[1])
@@ -159,7 +159,7 @@ def test_planner_without_gramian_breaks_rank_one_ties_by_information():
 def test_degenerate_far_field_flies_toward_estimate():
     cfg = EMGRConfig()
     planner = EMGRPlanner(cfg)
-    zero = lambda p, t: np.zeros(p.shape[:2])
+    zero = lambda p, t: np.zeros(t.shape[:2] + p.shape[1:2])
     r = np.array([[10.0, 10.0, 30.0], [100.0, 50.0, 10.0]])
     theta = np.array([[200.0, 100.0, 2.0], [100.3, 50.0, 10.2]])
     v = planner.velocity(zero, r, theta, np.zeros((2, 3, 3)))
@@ -200,7 +200,7 @@ def test_planner_on_the_forward_model_reaches_a_correctly_estimated_source():
     theta = np.column_stack([rng.uniform(80, 176, n), rng.uniform(40, 88, n), rng.uniform(0, 12, n)])
     r = theta + 40 * down + 5 * np.column_stack([-down[:, 1], down[:, 0], np.zeros(n)])
     r[:, 2] = 28.0
-    conc = lambda p, t: fm.at(p, wind, t)
+    conc = lambda p, t: fm.predict(p, wind, t)
     cfg = EMGRConfig()
     gram, planner = ObservabilityGramian(cfg, n), EMGRPlanner(cfg)
     closest = np.full(n, np.inf)

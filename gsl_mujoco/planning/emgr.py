@@ -1,7 +1,8 @@
 """Empirical observability Gramians and the EMGR planner (paper Sec. III-B), batched over worlds.
 
-``conc_fn(points (W, P, 3), theta (W, 3)) -> (W, P)`` is the concentration model C(r; theta) of
-Eq. (puff_conc_final); onboard it is the forward model with the measured wind bound in.
+``conc_fn(points (W, P, 3), thetas (W, H, 3)) -> (W, H, P)`` is the concentration model C(r; theta)
+of Eq. (puff_conc_final) for H source hypotheses per world; onboard it is the forward model with the
+measured wind bound in (ForwardModel.predict). Each sensitivity is one call of it.
 
 Gramians are symmetric positive semi-definite, so their singular values are their eigenvalues
 (clipped at 0 against round-off).
@@ -25,16 +26,12 @@ def _vectors(name: str, x, nworld: int | None = None) -> np.ndarray:
 
 
 def sensitivity(conc_fn, r, theta, eps: float) -> np.ndarray:
-    """phi (W, 3) of Eq. (emgr_phi): phi_i = C(r; theta + eps e_i) - C(r; theta - eps e_i)."""
+    """phi (W, 3) of Eq. (emgr_phi): phi_i = C(r; theta + eps e_i) - C(r; theta - eps e_i), the six
+    hypotheses in one call of conc_fn."""
     r = _vectors("r", r)
     theta = _vectors("theta", theta, r.shape[0])
-    points = r[:, None, :]
-    phi = np.empty_like(theta)
-    for i in range(3):
-        step = eps * _BASIS[i]
-        phi[:, i] = (np.asarray(conc_fn(points, theta + step))[:, 0]
-                     - np.asarray(conc_fn(points, theta - step))[:, 0])
-    return phi
+    c = np.asarray(conc_fn(r[:, None, :], theta[:, None, :] + _offsets(eps)), dtype=float)[:, :, 0]   # (W, 6)
+    return c[:, :3] - c[:, 3:]
 
 
 def planning_sensitivity(conc_fn, points, theta, eps: float) -> np.ndarray:
@@ -45,10 +42,14 @@ def planning_sensitivity(conc_fn, points, theta, eps: float) -> np.ndarray:
         raise ValueError(f"points has shape {points.shape}, expected (W, M, 3)")
     nw, m = points.shape[:2]
     theta = _vectors("theta", theta, nw)
-    offsets = eps * np.concatenate([_BASIS, -_BASIS])                       # (6, 3): +e_i then -e_i
-    probes = (points[:, :, None, :] + offsets).reshape(nw, 6 * m, 3)
-    c = np.asarray(conc_fn(probes, theta), dtype=float).reshape(nw, m, 6)
+    probes = (points[:, :, None, :] + _offsets(eps)).reshape(nw, 6 * m, 3)
+    c = np.asarray(conc_fn(probes, theta[:, None, :]), dtype=float).reshape(nw, m, 6)
     return c[..., :3] - c[..., 3:]
+
+
+def _offsets(eps: float) -> np.ndarray:
+    """(6, 3): +eps e_i for i = 0, 1, 2, then -eps e_i."""
+    return eps * np.concatenate([_BASIS, -_BASIS])
 
 
 def local_gramian(phi, eps: float) -> np.ndarray:
