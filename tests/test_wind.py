@@ -78,8 +78,8 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
         cpu.pressure.assign(start)
         gpu.pressure.assign(start)
         before = cpu.pressure_residual()
-        wp.launch(sor_solve_planes, dim=2, inputs=[cpu.pressure, cpu._rhs, cpu._mask, cpu._inv_diag,
-                                                   *cpu._sor_split, cpu._inv_h2, cpu.cfg.sor_omega, 7])
+        wp.launch(sor_solve_planes, dim=2,
+                  inputs=[cpu.pressure, cpu._rhs, cpu._mask, *cpu._sor_split, cpu._inv_h2, cpu.cfg.sor_omega, 7])
         for _ in range(7):
             for colour in (0, 1):
                 wp.launch(K.sor_sweep, dim=gpu._sor_dim,

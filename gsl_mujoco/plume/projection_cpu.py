@@ -197,18 +197,18 @@ def sor_split_static(mask: wp.array4d(dtype=wp.int32), inv_diag: wp.array4d(dtyp
 
 @wp.func_native(_SOLVE)
 def _solve_world(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), mask: wp.array4d(dtype=wp.int32),
-                 inv_diag: wp.array4d(dtype=float), split: wp.array2d(dtype=float),
-                 split_mask: wp.array2d(dtype=wp.int32), inv_h2: wp.vec3, omega: float, iterations: int, w: int):
+                 split: wp.array2d(dtype=float), split_mask: wp.array2d(dtype=wp.int32), inv_h2: wp.vec3,
+                 omega: float, iterations: int, w: int):
     ...
 
 
 @wp.kernel
 def sor_solve_planes(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), mask: wp.array4d(dtype=wp.int32),
-                     inv_diag: wp.array4d(dtype=float), split: wp.array2d(dtype=float),
-                     split_mask: wp.array2d(dtype=wp.int32), inv_h2: wp.vec3, omega: float, iterations: int):
+                     split: wp.array2d(dtype=float), split_mask: wp.array2d(dtype=wp.int32), inv_h2: wp.vec3,
+                     omega: float, iterations: int):
     """`iterations` red-black SOR sweeps of L p = b for world wp.tid() (launch over nworld, CPU), in the
     colour-split scratch of sor_scratch() that sor_split_static filled; arrays contiguous."""
-    _solve_world(p, b, mask, inv_diag, split, split_mask, inv_h2, omega, iterations, wp.tid())
+    _solve_world(p, b, mask, split, split_mask, inv_h2, omega, iterations, wp.tid())
 
 
 @wp.func_native(_GRADIENT)

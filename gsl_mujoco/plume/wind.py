@@ -276,7 +276,7 @@ class WindField:
             wp.launch(CPU.divergence_planes, dim=self.nworld, inputs=[self.velocity, self._mask, self._inv_h],
                       outputs=[self._rhs], device=dev)
             wp.launch(CPU.sor_solve_planes, dim=self.nworld,
-                      inputs=[self.pressure, self._rhs, self._mask, self._inv_diag, *self._sor_split,
+                      inputs=[self.pressure, self._rhs, self._mask, *self._sor_split,
                               self._inv_h2, cfg.sor_omega, cfg.sor_iterations], device=dev)
             wp.launch(CPU.subtract_gradient_planes, dim=self.nworld,
                       inputs=[self.velocity, self.pressure, self._mask, self._inv_h], device=dev)
