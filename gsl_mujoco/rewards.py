@@ -63,7 +63,8 @@ def wasserstein1_same_support(x, w_a, w_b, order=None) -> np.ndarray:
         order = _stable_sort(x)
     elif np.shape(order) != x.shape:
         raise ValueError(f"order {np.shape(order)} must have the shape of x {x.shape}")
-    return sorted_w1_sum(x[:, :, None], np.asarray(order)[:, :, None], _normalised(w_a, "w_a") - _normalised(w_b, "w_b"))
+    signed = _normalised(w_a, "w_a") - _normalised(w_b, "w_b")
+    return sorted_w1_sum(x[:, :, None], np.asarray(order)[:, :, None], signed)
 
 
 def posterior_shift(particles_prev, weights_prev, particles, weights, order=None, order_prev=None,

@@ -65,15 +65,15 @@ def test_forgetting_and_cumulative_arithmetic():
     r = np.zeros((2, 3))
     th = np.ones((2, 3))
     outer = g[:, :, None] * g[:, None, :]
+    linear = lambda p, t: np.broadcast_to(np.sum(t * g[:, None, :], axis=2)[:, :, None], t.shape[:2] + p.shape[1:2])
     for k in range(1, 8):
-        w = gram.update(lambda p, t: np.broadcast_to(np.sum(t * g[:, None, :], axis=2)[:, :, None], t.shape[:2] + p.shape[1:2]), r, th)
+        w = gram.update(linear, r, th)
         np.testing.assert_allclose(w, outer * (1 - 0.9 ** k) / (1 - 0.9), rtol=1e-12)
         np.testing.assert_allclose(gram.Wc, outer * k, rtol=1e-12)
         np.testing.assert_allclose(gram.local, outer, rtol=1e-12)
     # inactive worlds keep their Gramians (no decay, no accumulation)
     before = gram.W.copy(), gram.Wc.copy()
-    gram.update(lambda p, t: np.broadcast_to(np.sum(t * g[:, None, :], axis=2)[:, :, None], t.shape[:2] + p.shape[1:2]), r, th,
-                active=np.array([False, True]))
+    gram.update(linear, r, th, active=np.array([False, True]))
     np.testing.assert_array_equal(gram.W[0], before[0][0])
     np.testing.assert_allclose(gram.W[1], 0.9 * before[0][1] + outer[1])
     np.testing.assert_allclose(gram.Wc[1], before[1][1] + outer[1])

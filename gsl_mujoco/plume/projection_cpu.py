@@ -15,8 +15,8 @@ half-sweep computes only the cells of its colour, in unit-stride loops that read
 colour (which it does not change) and so vectorise with the stores in place. p and b are split at
 the start of a solve and p merged back at its end (0.05 ms per world); the mask and 1/diag once per
 reset. A clamped neighbour (weight 0) is read from a different cell than in the natural layout; the
-product is still +-0, so a sum can differ at most in the sign of an all-zero sum. A world's working set (p, b, mask, 1/diag split: 16 B
-per cell, 1 MB at 64x32x32) stays in a core's L2.
+product is still +-0, so a sum can differ at most in the sign of an all-zero sum. A world's working
+set (p, b, mask, 1/diag split: 16 B per cell, 1 MB at 64x32x32) stays in a core's L2.
 
 Measured on this project's 2-core CPU at 64x32x32, per world: the 25 SOR sweeps 1.2-1.3 ms (2.3 ms
 with both colours computed in the natural layout and half the lanes kept, 6.2-6.4 ms in Warp's kernel
