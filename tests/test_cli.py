@@ -47,3 +47,17 @@ def test_bad_input_is_one_error_line_not_a_traceback(capsys, tmp_path):
         err = capsys.readouterr().err
         assert f"gsl {cmd}: error: --set supervisor.d_sigmaa: SupervisorConfig has no field" in err
         assert "Traceback" not in err
+
+
+def test_bench_host_names_the_cpu_and_its_vector_extension(tmp_path):
+    """Benchmark JSON records the CPU model and its widest of AVX-512 / AVX2 / SSE4.2 (the native
+    loops are compiled for the host), and nothing where /proc/cpuinfo cannot be read."""
+    from gsl_mujoco.commands.bench import cpu_info
+
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor\t: 0\nmodel name\t: Some CPU @ 2.0GHz\nflags\t\t: fpu sse4_2 avx avx2 fma\n")
+    assert cpu_info(info) == {"cpu_model": "Some CPU @ 2.0GHz", "simd": "avx2"}
+    info.write_text("model name\t: Other\nflags\t\t: fpu avx2 avx512f\n")
+    assert cpu_info(info)["simd"] == "avx512f"
+    assert cpu_info(tmp_path / "missing") == {}
+

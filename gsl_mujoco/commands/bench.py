@@ -30,7 +30,7 @@ def machine_info() -> dict:
     import os
 
     info = {"python": platform.python_version(), "machine": platform.machine(),
-            "cpus": os.cpu_count(), "time": time.strftime("%Y-%m-%dT%H:%M:%S")}
+            "cpus": os.cpu_count(), "time": time.strftime("%Y-%m-%dT%H:%M:%S"), **cpu_info()}
     try:
         import torch
 
@@ -39,6 +39,20 @@ def machine_info() -> dict:
     except ImportError:
         pass
     return info
+
+
+def cpu_info(path: Path = Path("/proc/cpuinfo")) -> dict:
+    """The CPU's model and widest vector extension (Linux /proc/cpuinfo; empty elsewhere): the native
+    CPU loops are compiled for the host (-march=native), so CPU timings depend on both."""
+    try:
+        text = path.read_text()
+    except OSError:
+        return {}
+    fields = dict(line.split(":", 1) for line in text.splitlines()[:40] if ":" in line)
+    fields = {k.strip(): v.strip() for k, v in fields.items()}
+    flags = set(fields.get("flags", "").split())
+    simd = next((name for name in ("avx512f", "avx2", "sse4_2") if name in flags), None)
+    return {"cpu_model": fields.get("model name"), "simd": simd}
 
 
 def run(args) -> int:
