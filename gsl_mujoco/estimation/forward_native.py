@@ -165,12 +165,14 @@ def parameters(model, erf_p: float, erf_a: tuple) -> np.ndarray:
 
 class Plume:
     """forward.ForwardModel._plume's numbers by the native passes, for one model's float32
-    `params` (parameters()); its scratch arrays (exponents, exponentials, output) are kept and
-    grown as needed (fresh arrays of a block's size cost page faults on every call)."""
+    `params` (parameters()). Its buffers (inputs, exponents, exponentials, output) are kept and
+    grown as needed (fresh arrays of a block's size cost page faults on every call), and the three
+    launches are recorded on them, so that a call only copies its inputs in and sets its three sizes
+    (a small call costs ~3x less than three fresh launches)."""
 
     def __init__(self, params: np.ndarray):
         self.params = _view(params)
-        self._size = 0
+        self._points = self._hypotheses = self._pairs = 0            # capacities
 
     def __call__(self, r: np.ndarray, u: np.ndarray, th: np.ndarray) -> np.ndarray:
         """Points r and floored winds u, each (3, W, N) float32, hypotheses th (W, H, 3) float32
@@ -178,20 +180,35 @@ class Plume:
         _, nw, npt = r.shape
         nh = th.shape[1]
         n = nw * nh * npt
-        if n > self._size:
-            self._size = n
-            self._arg, self._exp = np.empty((2, N_EXP, n), np.float32)
-            self._out = np.empty(n, np.float32)
-            self._scratch = [_view(self._arg), _view(self._exp), _view(self._out)]
-        arg, ex = (a.reshape(-1)[:N_EXP * n].reshape(N_EXP, n) for a in (self._arg, self._exp))   # (7, n)
-        inputs = [_view(r), _view(u), _view(th), self.params] + self._scratch + [nw, nh, npt]
+        if nw * npt > self._points or nw * nh > self._hypotheses or n > self._pairs:
+            self._grow(nw * npt, nw * nh, n)
+        for buffer, x in ((self._r, r), (self._u, u), (self._th, th)):
+            buffer[:x.size] = x.reshape(-1)
+        arg, ex = (a[:N_EXP * n].reshape(N_EXP, n) for a in (self._arg, self._exp))    # (7, n)
+        for stage in self._stages:
+            for index, size in ((7, nw), (8, nh), (9, npt)):
+                stage.set_param_at_index_from_ctype(index, size)
         with np.errstate(over="ignore", invalid="ignore"):
-            wp.launch(_pass_kernel, dim=1, inputs=inputs + [0], device="cpu")
+            self._stages[0].launch()
             np.exp(arg[0], out=ex[0])
-            wp.launch(_pass_kernel, dim=1, inputs=inputs + [1], device="cpu")
+            self._stages[1].launch()
             np.exp(arg[1:], out=ex[1:])
-            wp.launch(_pass_kernel, dim=1, inputs=inputs + [2], device="cpu")
+            self._stages[2].launch()
         return self._out[:n].reshape(nw, nh, npt)
+
+    def _grow(self, points: int, hypotheses: int, pairs: int) -> None:
+        """Buffers for at least these sizes (doubling), and the three launches recorded on them."""
+        self._points, self._hypotheses, self._pairs = (max(need, 2 * have) for need, have in
+                                                       ((points, self._points), (hypotheses, self._hypotheses),
+                                                        (pairs, self._pairs)))
+        self._r, self._u = np.zeros((2, 3 * self._points), np.float32)
+        self._th = np.zeros(3 * self._hypotheses, np.float32)
+        self._arg, self._exp = np.zeros((2, N_EXP * self._pairs), np.float32)
+        self._out = np.zeros(self._pairs, np.float32)
+        arrays = [_view(self._r), _view(self._u), _view(self._th), self.params,
+                  _view(self._arg), _view(self._exp), _view(self._out)]
+        self._stages = [wp.launch(_pass_kernel, dim=1, inputs=arrays + [0, 0, 0, stage], device="cpu",
+                                  record_cmd=True) for stage in range(3)]
 
 
 def _view(a: np.ndarray) -> wp.array:
