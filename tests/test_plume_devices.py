@@ -33,8 +33,8 @@ def test_cpu_and_cuda_agree():
 
 
 def test_cuda_graph_replay_equals_eager_steps():
-    u_graph, c_graph, w = run("cuda", cuda_graph=True)
-    u_eager, c_eager, _ = run("cuda", cuda_graph=False)
+    u_graph, c_graph, w = run("cuda", graph=True)
+    u_eager, c_eager, _ = run("cuda", graph=False)
     assert w._graph is not None
     np.testing.assert_array_equal(u_graph, u_eager)
     np.testing.assert_array_equal(c_graph, c_eager)

@@ -33,6 +33,24 @@ def test_step_clock_and_shapes():
     np.testing.assert_array_equal(world.seeds, [3, 4])
 
 
+def test_graph_replay_on_the_cpu_equals_eager_steps():
+    """The fluid step replayed from Warp's CPU capture gives the eager steps' fields bit for bit,
+    across a reset with new obstacles (the capture keeps the arrays, not their contents)."""
+    fields = {}
+    for graph in (True, False):
+        cfg = PlumeConfig(**SMALL)
+        world = PlumeWorld(cfg, 2, graph=graph)
+        for episode, radius in enumerate((3.0, 5.0)):
+            world.reset([3 + episode, 4], np.tile([10.0, 16.0, 2.0], (2, 1)),
+                        np.array([[[30.0, 16.0, 4.0, radius]]] * 2), [1, 0], direction=[0.0, 0.4])
+            for _ in range(12):
+                world.step()
+        fields[graph] = (world.wind.velocity.numpy(), world.wind.pressure.numpy(), world.puffs.pos.numpy())
+        assert (world._graph is not None) == graph
+    for a, b in zip(fields[True], fields[False]):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_wind_at_cell_centres_equals_field():
     cfg, world = make(nworld=2)
     world.step()

@@ -91,7 +91,7 @@ class PlumeWorld:
     """WindField + PuffSet + source (OU drift when cfg.source_drift) + clock, for nworld worlds."""
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
-                 cuda_graph: bool = True):
+                 graph: bool = True):
         self.cfg = cfg
         self.nworld = int(nworld)
         self.device = resolve_device(device)
@@ -101,9 +101,10 @@ class PlumeWorld:
         self._buffers = PointBuffer(self.nworld, self.device)
         self._steps = 0
         self._seeds = np.zeros(self.nworld, np.int64)
-        # On CUDA the fluid steps of a control step (fixed shapes and arguments) replay as one CUDA
-        # graph, captured at the first step after the kernels are loaded; not while profiling.
-        self._use_graph = cuda_graph and self.device.startswith("cuda") and not profile
+        # The fluid steps of a control step (fixed shapes and arguments) replay as one graph, captured
+        # at the first step after the kernels are loaded (on CUDA a CUDA graph, on the CPU Warp's API
+        # capture, replayed in C++ without Python's per-launch cost); not while profiling.
+        self._use_graph = graph and not profile
         self._graph = None
 
     def reset(self, seeds, sources, obstacles, counts, mean_speed=None, direction=None) -> None:
