@@ -25,7 +25,8 @@ for the README's tables: _plume's ~100 float32 array operations per (hypothesis,
 native loops with numpy's exp in between, forward_native.py, to the same bits, ~35 ns a pair on
 one CPU core against ~95 for the array operations) and "warp" (forward_kernels.py: one float32
 thread per pair, or per hypothesis summing Eq. (proj_mle) over a window, on the CPU or next to the
-plume on its GPU; a term whose Gaussian factor is below e^-40 counts 0 there without its erf terms). They agree to ~1e-4 relative (tests/test_forward.py).
+plume on its GPU; a term whose Gaussian factor is below e^-40 counts 0 there without its erf
+terms). They agree to ~1e-4 relative (tests/test_forward.py).
 
 Accuracy against a dense sum of puffs (tests/test_forward.py): within 3% from ~40 m downwind; within
 ~20 m of the source, where the buoyant rise (4.55 m/s) curves the path, within a factor of about 2 on
@@ -247,8 +248,8 @@ class ForwardModel:
     def _pairs(self, r, u, th) -> np.ndarray:
         """C for points r = (x, y, z) and floored winds u = (ux, uy, uz), each (W,1,N), and hypotheses
         th (W,H,3) -> (W,H,N) float32: _plume's numbers, from its native loops (forward_native.py)."""
-        stack = lambda x: np.stack([a[:, 0] for a in x])                # (3, W, N)
-        return self._native_plume(stack(r), stack(u), np.ascontiguousarray(th))
+        axes = lambda x: [a[:, 0] for a in x]                           # three (W, N) views
+        return self._native_plume(axes(r), axes(u), th)
 
     def _pairs_numpy(self, r, u, th) -> np.ndarray:
         """_pairs by numpy's array operations (the reference the native loops are tested against)."""

@@ -174,16 +174,18 @@ class Plume:
         self.params = _view(params)
         self._points = self._hypotheses = self._pairs = 0            # capacities
 
-    def __call__(self, r: np.ndarray, u: np.ndarray, th: np.ndarray) -> np.ndarray:
-        """Points r and floored winds u, each (3, W, N) float32, hypotheses th (W, H, 3) float32
-        -> (W, H, N) float32 (a view of the scratch output: copy it before the next call)."""
-        _, nw, npt = r.shape
+    def __call__(self, r, u, th: np.ndarray) -> np.ndarray:
+        """Points r and floored winds u, each three (W, N) float32 arrays (x, y, z), hypotheses th
+        (W, H, 3) float32 -> (W, H, N) float32 (a view of the scratch output: copy it before the next
+        call). The inputs are copied straight into the kept buffers, in any memory layout."""
+        nw, npt = r[0].shape
         nh = th.shape[1]
         n = nw * nh * npt
         if nw * npt > self._points or nw * nh > self._hypotheses or n > self._pairs:
             self._grow(nw * npt, nw * nh, n)
-        for buffer, x in ((self._r, r), (self._u, u), (self._th, th)):
-            buffer[:x.size] = x.reshape(-1)
+        for buffer, axes in ((self._r, r), (self._u, u)):
+            buffer[:3 * nw * npt].reshape(3, nw, npt)[...] = axes
+        self._th[:th.size].reshape(th.shape)[...] = th
         arg, ex = (a[:N_EXP * n].reshape(N_EXP, n) for a in (self._arg, self._exp))    # (7, n)
         for stage in self._stages:
             for index, size in ((7, nw), (8, nh), (9, npt)):
