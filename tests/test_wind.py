@@ -60,11 +60,6 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
     updates of the GPU path (one launch per kernel and SOR colour): a whole step on an odd grid with
     obstacles that cut the rows the vector loops run over, then the SOR alone from a zero and from a
     warm pressure, which reduces the Poisson residual."""
-    import warp as wp
-
-    from gsl_mujoco.plume import wind_kernels as K
-    from gsl_mujoco.plume.projection_cpu import sor_solve_planes
-
     cpu, gpu = (WindField(PlumeConfig(grid=(15, 11, 9)), nworld=2, layout=layout) for layout in ("cpu", "gpu"))
     spheres = np.array([[[40.0, 60.0, 30.0, 25.0], [200.0, 20.0, 10.0, 18.0]]])
     for wf in (cpu, gpu):
@@ -78,12 +73,8 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
         cpu.pressure.assign(start)
         gpu.pressure.assign(start)
         before = cpu.pressure_residual()
-        wp.launch(sor_solve_planes, dim=2,
-                  inputs=[cpu.pressure, cpu._rhs, cpu._mask, *cpu._sor_split, cpu._inv_h2, cpu.cfg.sor_omega, 7])
-        for _ in range(7):
-            for colour in (0, 1):
-                wp.launch(K.sor_sweep, dim=gpu._sor_dim,
-                          inputs=[gpu.pressure, gpu._rhs, gpu._wxy, gpu._wz, gpu.cfg.sor_omega, colour])
+        cpu._sor_solve(7)
+        gpu._sor_solve(7)
         assert np.array_equal(cpu.pressure.numpy(), gpu.pressure.numpy())
         assert np.all(cpu.pressure_residual() < before)
     with pytest.raises(ConfigError, match="layout = 'cpu-ish' is not one of"):

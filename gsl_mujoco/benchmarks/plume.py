@@ -13,6 +13,7 @@ HELP = "plume world speed: concentration kernel vs numpy, wind step and phases, 
 WIND_WORLDS = 16           # nworld of the batched wind throughput measurement (brief)
 NUMPY_POINTS = 8192        # numpy is timed on this many of the points (its rate does not depend on P)
 SKIP_SAMPLE = 4096         # points used to measure the fraction of puff terms the kernel's cutoff skips
+STEPS_PER_REPEAT = 10      # fluid steps per replay of the graphed throughput measurement
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -20,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--puffs", type=int, default=2048, help="active puffs per world")
     parser.add_argument("--points", type=int, default=65536, help="query points per world")
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats (median reported)")
+    parser.add_argument("--graph-worlds", default="",
+                        help="comma list of nworld for the fluid step replayed as one graph (CUDA graph on a "
+                             "GPU): world-steps/s against the card's DRAM bound ('' skips)")
 
 
 def _median_ms(fn, repeats: int, sync) -> float:
@@ -49,6 +53,23 @@ def _plume_puffs(cfg, n: int, device: str):
     return puffs
 
 
+def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync) -> dict:
+    """Median ms of `STEPS_PER_REPEAT` fluid steps of `nworld` worlds replayed from one captured graph."""
+    import numpy as np
+    import warp as wp
+
+    from ..plume import WindField
+
+    wind = WindField(cfg, nworld, device)
+    wind.reset(np.arange(nworld), np.zeros((nworld, 0, 4)), np.zeros(nworld, int))
+    wind.step()                                        # kernels loaded before the capture
+    with wp.ScopedCapture(device=device) as capture:
+        for _ in range(STEPS_PER_REPEAT):
+            wind.step()
+    ms = _median_ms(lambda: wp.capture_launch(capture.graph), repeats, sync) / STEPS_PER_REPEAT
+    return {"worlds": nworld, "ms_per_step": ms, "world_steps_per_s": nworld / (ms * 1e-3)}
+
+
 def run(args) -> dict:
     import numpy as np
     import warp as wp
@@ -57,6 +78,7 @@ def run(args) -> dict:
     from ..plume import PlumeWorld, WindField, concentration
     from ..plume.puffs import EXP_CUTOFF
     from ..warp_util import resolve_device
+    from ._common import int_list
 
     if args.puffs < 1 or args.points < 1 or args.repeats < 1:
         raise ConfigError(f"--puffs {args.puffs}, --points {args.points}, --repeats {args.repeats} "
@@ -117,6 +139,10 @@ def run(args) -> dict:
     ms = _median_ms(many.step, args.repeats, sync)
     out["wind_world_steps_per_s"] = WIND_WORLDS / (ms * 1e-3)
     out["wind_worlds"] = WIND_WORLDS
+
+    # --- the fluid step as one graph, per batch size (the rollout's path) ---
+    out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync)
+                         for n in (int_list(args.graph_worlds) if args.graph_worlds else [])]
 
     # --- full control step: source, puffs, fluid substeps ---
     world = PlumeWorld(pcfg, 1, device)

@@ -104,13 +104,10 @@ class WindField:
         self._cpu_layout = layout == "cpu"
         self._per = nz if self._cpu_layout else 1
         self._dim = (W, nx, ny, nz // self._per)
-        if self._cpu_layout:
-            self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
-            self._sor_split = CPU.sor_scratch(W, cfg.grid, dev)
-        else:
-            self._wxy = wp.zeros(self.shape, dtype=wp.vec4, device=dev)     # SOR weights
-            self._wz = wp.zeros(self.shape, dtype=wp.vec4, device=dev)
-            self._sor_dim = (W, nx, ny, (nz + 1) // 2)                      # one thread per cell of one colour
+        # the SOR's colour-split scratch (wind_kernels.split_offset); the GPU keeps the mask's FLUID bits in uint8
+        self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
+        self._sor_split = CPU.sor_scratch(W, cfg.grid, dev, wp.int32 if self._cpu_layout else wp.uint8)
+        self._sor_dim = (W, nx, ny, (nz + 1) // 2)                          # one thread per cell of one colour
         # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
         z = (np.arange(nz) + 0.5) * dz
         k = np.arange(nz)
@@ -169,14 +166,14 @@ class WindField:
         wp.launch(K.mark_solid, dim=self.shape, inputs=[self.obstacles, self.obstacle_counts, self.h],
                   outputs=[self.solid], device=self.device)
         wp.launch(K.mark_faces, dim=self.shape, inputs=[self.solid], outputs=[self._mask], device=self.device)
+        wp.launch(K.sor_inverse_diagonal, dim=self.shape, inputs=[self._mask, self._inv_h2],
+                  outputs=[self._inv_diag], device=self.device)
         if self._cpu_layout:
-            wp.launch(K.sor_inverse_diagonal, dim=self.shape, inputs=[self._mask, self._inv_h2],
-                      outputs=[self._inv_diag], device=self.device)
             wp.launch(CPU.sor_split_static, dim=self.nworld, inputs=[self._mask, self._inv_diag, *self._sor_split],
                       device=self.device)
         else:
-            wp.launch(K.sor_weights, dim=self.shape, inputs=[self._mask, self._inv_h2],
-                      outputs=[self._wxy, self._wz], device=self.device)
+            wp.launch(K.sor_split_static, dim=self.shape, inputs=[self._mask, self._inv_diag, *self._sor_split],
+                      device=self.device)
         self.velocity.zero_()
         self.pressure.zero_()
         self._force(self.velocity, 1.0, self._no_drag)    # u = forced power-law profile, 0 in obstacles
@@ -275,20 +272,34 @@ class WindField:
         if self._cpu_layout:                          # Warp runs CPU threads serially anyway
             wp.launch(CPU.divergence_planes, dim=self.nworld, inputs=[self.velocity, self._mask, self._inv_h],
                       outputs=[self._rhs], device=dev)
-            wp.launch(CPU.sor_solve_planes, dim=self.nworld,
-                      inputs=[self.pressure, self._rhs, self._mask, *self._sor_split,
-                              self._inv_h2, cfg.sor_omega, cfg.sor_iterations], device=dev)
+            self._sor_solve(cfg.sor_iterations)
             wp.launch(CPU.subtract_gradient_planes, dim=self.nworld,
                       inputs=[self.velocity, self.pressure, self._mask, self._inv_h], device=dev)
             return
         wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
                   outputs=[self._rhs], device=dev)
-        for _ in range(cfg.sor_iterations):
-            for colour in (0, 1):
-                wp.launch(K.sor_sweep, dim=self._sor_dim,
-                          inputs=[self.pressure, self._rhs, self._wxy, self._wz, cfg.sor_omega, colour], device=dev)
+        self._sor_solve(cfg.sor_iterations)
         wp.launch(K.subtract_gradient, dim=self._dim,
                   inputs=[self.velocity, self.pressure, self._mask, self._inv_h, self._per], device=dev)
+
+    def _sor_solve(self, iterations: int) -> None:
+        """`iterations` red-black SOR sweeps of L p = b (p = self.pressure, b = self._rhs) from the p it
+        holds, in the colour-split layout: one native loop per world on the CPU, on a GPU p and b split,
+        one launch per colour and p merged back."""
+        cfg, dev = self.cfg, self.device
+        if self._cpu_layout:
+            wp.launch(CPU.sor_solve_planes, dim=self.nworld,
+                      inputs=[self.pressure, self._rhs, self._mask, *self._sor_split,
+                              self._inv_h2, cfg.sor_omega, iterations], device=dev)
+            return
+        split, fluid = self._sor_split
+        nx, ny = cfg.grid[:2]
+        wp.launch(K.sor_split_in, dim=self.shape, inputs=[self.pressure, self._rhs, split], device=dev)
+        for _ in range(iterations):
+            for colour in (0, 1):
+                wp.launch(K.sor_half_sweep, dim=self._sor_dim,
+                          inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour, nx, ny], device=dev)
+        wp.launch(K.sor_split_out, dim=self.shape, inputs=[split, self.pressure], device=dev)
 
     def _tick(self) -> float:
         if self.profile:

@@ -266,51 +266,81 @@ def inverse_diagonal(m: int, inv_h2: wp.vec3) -> float:
 
 
 @wp.kernel
-def sor_weights(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, wxy: wp.array4d(dtype=wp.vec4),
-                wz: wp.array4d(dtype=wp.vec4)):
-    """Per-cell SOR weights of the GPU path (saves decoding the mask in every sweep): wxy = FLUID
-    weights 1/h^2 of the (-x, +x, -y, +y) neighbours, wz = (-z, +z, 1/diag, 0); all 0 where the mask is 0."""
-    w, i, j, k = wp.tid()
-    m = mask[w, i, j, k]
-    fm = wp.cw_mul(fluid_minus(m), inv_h2)
-    fp = wp.cw_mul(fluid_plus(m), inv_h2)
-    wxy[w, i, j, k] = wp.vec4(fm[0], fp[0], fm[1], fp[1])
-    wz[w, i, j, k] = wp.vec4(fm[2], fp[2], inverse_diagonal(m, inv_h2), 0.0)
-
-
-@wp.kernel
 def sor_inverse_diagonal(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, inv_diag: wp.array4d(dtype=float)):
-    """1 / diag per cell for the CPU path (projection_cpu.py decodes the neighbour weights from the mask)."""
+    """1 / diag per cell (both layouts split it once per reset; the neighbour weights are decoded from
+    the mask in each sweep)."""
     w, i, j, k = wp.tid()
     inv_diag[w, i, j, k] = inverse_diagonal(mask[w, i, j, k], inv_h2)
 
 
+# The colour-split layout of the SOR (projection_cpu._SPLIT, shared by both launch layouts): per world a
+# flat row of 6 parts (p of colour 0 and 1, b of each, 1/diag of each), each part a guard, nx ny nh
+# cells (nh = ceil(nz / 2)) and a guard; the face mask likewise in 2 parts. Cell (i, j, k) is of colour
+# c = (i + j + k) & 1 and sits at offset 1 + (i ny + j) nh + k // 2 of its colour's part.
 @wp.func
-def sor_update(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
-               wz: wp.array4d(dtype=wp.vec4), omega: float, w: int, i: int, j: int, k: int,
-               im: int, ip: int, jm: int, jp: int):
-    """SOR update of one cell of L p = b (Young 1971): p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p).
-    im, ip, jm, jp: neighbour indices clamped to the grid (a clamped neighbour has weight 0)."""
-    c = wz[w, i, j, k]
-    if c[2] > 0.0:
-        a = wxy[w, i, j, k]
-        acc = (a[0] * p[w, im, j, k] + a[1] * p[w, ip, j, k] + a[2] * p[w, i, jm, k] + a[3] * p[w, i, jp, k]
-               + c[0] * p[w, i, j, wp.max(k - 1, 0)] + c[1] * p[w, i, j, wp.min(k + 1, p.shape[3] - 1)])
-        pc = p[w, i, j, k]
-        p[w, i, j, k] = pc + omega * ((acc - b[w, i, j, k]) * c[2] - pc)
+def split_offset(i: int, j: int, k: int, ny: int, nh: int) -> int:
+    return 1 + (i * ny + j) * nh + k // 2
 
 
 @wp.kernel
-def sor_sweep(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), wxy: wp.array4d(dtype=wp.vec4),
-              wz: wp.array4d(dtype=wp.vec4), omega: float, colour: int):
-    """One colour of a red-black SOR sweep (GPU path; projection_cpu.py makes the same updates on the CPU):
-    launched over (nworld, nx, ny, ceil(nz / 2)), thread kk updates the cell
-    k = 2 kk + ((i + j + colour) & 1), of colour (i + j + k) % 2."""
-    w, i, j, kk = wp.tid()
-    k = 2 * kk + ((i + j + colour) & 1)
-    if k < p.shape[3]:
-        sor_update(p, b, wxy, wz, omega, w, i, j, k, wp.max(i - 1, 0), wp.min(i + 1, p.shape[1] - 1),
-                   wp.max(j - 1, 0), wp.min(j + 1, p.shape[2] - 1))
+def sor_split_static(mask: wp.array4d(dtype=wp.int32), inv_diag: wp.array4d(dtype=float),
+                     split: wp.array2d(dtype=float), split_fluid: wp.array2d(dtype=wp.uint8)):
+    """Once per reset (GPU layout): 1/diag and the FLUID bits (0-5) of the face mask into the split layout."""
+    w, i, j, k = wp.tid()
+    part = split_fluid.shape[1] // 2
+    q = ((i + j + k) & 1) * part + split_offset(i, j, k, mask.shape[2], (mask.shape[3] + 1) // 2)
+    split[w, 4 * part + q] = inv_diag[w, i, j, k]
+    split_fluid[w, q] = wp.uint8(mask[w, i, j, k] & 63)
+
+
+@wp.kernel
+def sor_split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array2d(dtype=float)):
+    """At the start of a solve (GPU layout): p and b into the split layout."""
+    w, i, j, k = wp.tid()
+    part = split.shape[1] // 6
+    q = ((i + j + k) & 1) * part + split_offset(i, j, k, p.shape[2], (p.shape[3] + 1) // 2)
+    split[w, q] = p[w, i, j, k]
+    split[w, 2 * part + q] = b[w, i, j, k]
+
+
+@wp.kernel
+def sor_split_out(split: wp.array2d(dtype=float), p: wp.array4d(dtype=float)):
+    """At the end of a solve (GPU layout): p back from the split layout."""
+    w, i, j, k = wp.tid()
+    part = split.shape[1] // 6
+    p[w, i, j, k] = split[w, ((i + j + k) & 1) * part + split_offset(i, j, k, p.shape[2], (p.shape[3] + 1) // 2)]
+
+
+@wp.kernel
+def sor_half_sweep(split: wp.array2d(dtype=float), split_fluid: wp.array2d(dtype=wp.uint8), inv_h2: wp.vec3,
+                   omega: float, colour: int, nx: int, ny: int):
+    """One colour of a red-black SOR sweep of L p = b (Young 1971) in the split layout, GPU path:
+    p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p), launched over (nworld, nx, ny, nh); thread
+    (i, j, m) updates the cell k = 2 m + s, s = (i + j + colour) & 1. Its +-x and +-y neighbours are
+    cell m of the other colour's neighbouring rows (indices clamped; a clamped one has weight 0), its
+    -z and +z neighbours cells m - 1 + s and m + s of the other colour's row: the reads and the
+    arithmetic of projection_cpu._SOLVE, so both layouts give the same bits. Reads 1/diag, b, the
+    FLUID bits and the other colour only: ~10 B per cell and half-sweep."""
+    w, i, j, m = wp.tid()
+    part = split_fluid.shape[1] // 2
+    nh = (part - 2) // (nx * ny)
+    own = colour * part + 1 + (i * ny + j) * nh + m
+    d = split[w, 4 * part + own]
+    if d > 0.0:
+        other = (1 - colour) * part + 1
+        s = (i + j + colour) & 1
+        mk = int(split_fluid[w, own])
+        x_minus = split[w, other + (wp.max(i - 1, 0) * ny + j) * nh + m]
+        x_plus = split[w, other + (wp.min(i + 1, nx - 1) * ny + j) * nh + m]
+        y_minus = split[w, other + (i * ny + wp.max(j - 1, 0)) * nh + m]
+        y_plus = split[w, other + (i * ny + wp.min(j + 1, ny - 1)) * nh + m]
+        row = other + (i * ny + j) * nh
+        z_minus = split[w, row + m - 1 + s]
+        z_plus = split[w, row + m + s]
+        acc = (((((bit(mk, 0) * inv_h2[0] * x_minus + bit(mk, 1) * inv_h2[0] * x_plus) + bit(mk, 2) * inv_h2[1] * y_minus)
+                 + bit(mk, 3) * inv_h2[1] * y_plus) + bit(mk, 4) * inv_h2[2] * z_minus) + bit(mk, 5) * inv_h2[2] * z_plus)
+        old = split[w, own]
+        split[w, own] = old + omega * ((acc - split[w, 2 * part + own]) * d - old)
 
 
 @wp.kernel
