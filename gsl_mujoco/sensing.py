@@ -13,8 +13,9 @@ from .config import ConfigError, SensorConfig
 class Sensor:
     """y = C + b + eps, eps ~ N(0, sigma_e^2), for nworld drones (Eq. (observation_model)).
 
-    seed: an int (one stream per world, spawned from it) or nworld ints (one per world), so each
-    world's noise is reproducible and independent of the others.
+    seed: nworld ints (one stream per world, default_rng(seed_i): a world of a batched mission draws
+    the noise it draws alone) or one int (one stream per world spawned from it), so each world's
+    noise is reproducible and independent of the others.
     """
 
     def __init__(self, cfg: SensorConfig, nworld: int = 1, seed=0):
@@ -29,11 +30,11 @@ class Sensor:
         seeds = np.asarray(seed).reshape(-1)
         if seeds.dtype.kind not in "iu":
             raise ConfigError(f"seed = {seed!r} must be an int or {self.nworld} ints")
-        if seeds.size == 1:
+        if seeds.size == self.nworld:        # checked first: one world's seed is its own stream's
+            self._rngs = [np.random.default_rng(int(s)) for s in seeds]
+        elif seeds.size == 1:
             self._rngs = [np.random.default_rng(s) for s in
                           np.random.SeedSequence(int(seeds[0])).spawn(self.nworld)]
-        elif seeds.size == self.nworld:
-            self._rngs = [np.random.default_rng(int(s)) for s in seeds]
         else:
             raise ConfigError(f"seed has {seeds.size} entries, expected 1 or nworld = {self.nworld}")
 

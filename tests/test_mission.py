@@ -46,6 +46,18 @@ def test_worlds_do_not_leak_into_each_other():
         Mission("stage1", nplume=2, seeds=[1, 2, 3], plume_cfg=FAST_PLUME)
 
 
+def test_a_world_of_a_batched_mission_replays_alone_from_its_seed_sequence_child():
+    """What bench rollout's batched-vs-separate comparison relies on: one-world Missions seeded
+    with the children of SeedSequence(seed) step, under the same actions, exactly as the worlds of
+    one Mission seeded with `seed`."""
+    actions = np.random.default_rng(2).uniform(-1, 1, size=(25, 3, 3))
+    batched = rollout(Mission("stage1", nplume=3, seed=7, autoreset=False, plume_cfg=FAST_PLUME), actions)
+    for p, child in enumerate(np.random.SeedSequence(7).spawn(3)):
+        alone = rollout(Mission("stage1", nplume=1, seeds=[child], autoreset=False, plume_cfg=FAST_PLUME),
+                        actions[:, p:p + 1])
+        np.testing.assert_array_equal(alone[:, 0], batched[:, p])
+
+
 def test_shared_plume_gives_every_drone_the_same_gas_and_source():
     m = Mission("stage1", nplume=2, drones_per_plume=3, seed=4, autoreset=False, plume_cfg=FAST_PLUME)
     m.reset()

@@ -72,26 +72,37 @@ def backend(args) -> dict:
 
 
 def separate_vs_batched(args, n: int) -> dict:
-    """n single-world Missions stepped one after another vs one Mission of n worlds."""
+    """n single-world Missions stepped one after another vs one Mission of n worlds, on the same worlds:
+    single i replays world i of the batched mission (child i of its SeedSequence) under the same random
+    actions, so both do the same work (scenes, phases, estimator updates). Neither is profiled (the
+    block timer's device syncs would slow the batched one)."""
     from gsl_mujoco.mission import Mission
 
-    from ._common import run_mission
-
     stage = f"stage{args.stage}"
-    singles = [Mission(stage, nplume=1, vehicle=args.vehicle, device=args.device, seed=i, **backend(args))
-               for i in range(n)]
-    obs = [m.reset() for m in singles]
-    rng = np.random.default_rng(0)
-    for _ in range(args.warmup):
-        obs = [m.step(rng.uniform(-1, 1, (1, 3)))[0] for m in singles]
-    t0 = time.perf_counter()
-    for _ in range(args.steps):
-        obs = [m.step(rng.uniform(-1, 1, (1, 3)))[0] for m in singles]
-    separate = args.steps * n / (time.perf_counter() - t0)
-    batched = run_mission(Mission(stage, nplume=n, vehicle=args.vehicle, device=args.device, seed=0,
-                                  profile=True, **backend(args)), args.steps, args.warmup)["agent_steps_per_s"]
-    return {"worlds": n, "separate_agent_steps_per_s": separate, "batched_agent_steps_per_s": batched,
-            "speedup": batched / separate, "target_speedup": 8}
+    kw = dict(vehicle=args.vehicle, device=args.device, **backend(args))
+    children = np.random.SeedSequence(0).spawn(n)
+    singles = [Mission(stage, nplume=1, seeds=[children[i]], **kw) for i in range(n)]
+
+    def separate_step(actions):
+        return [m.step(actions[i:i + 1])[4]["phase"] for i, m in enumerate(singles)]
+
+    batched = Mission(stage, nplume=n, seed=0, **kw)
+    rates, tracking = {}, {}
+    for name, step, start in (("separate", separate_step, lambda: [m.reset() for m in singles]),
+                              ("batched", lambda a: batched.step(a)[4]["phase"], batched.reset)):
+        start()
+        rng = np.random.default_rng(0)
+        for _ in range(args.warmup):
+            step(rng.uniform(-1, 1, (n, 3)))
+        phase1 = 0
+        t0 = time.perf_counter()
+        for _ in range(args.steps):
+            phase1 += int(np.sum(np.asarray(step(rng.uniform(-1, 1, (n, 3)))).reshape(-1) == 1))
+        rates[name] = args.steps * n / (time.perf_counter() - t0)
+        tracking[name] = phase1 / (args.steps * n)
+    return {"worlds": n, "separate_agent_steps_per_s": rates["separate"], "batched_agent_steps_per_s": rates["batched"],
+            "speedup": rates["batched"] / rates["separate"], "target_speedup": 8,
+            "phase1_fraction": tracking}
 
 
 def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The many-worlds measurements (issue 5) in one run on a GPU machine, after `. .whl4/device-install`
+# (bench/README.md): the CPU-vs-CUDA plume tests, the plume's fluid step as one CUDA graph per batch
+# size, and the closed loop with both forward-model backends and the batched-vs-separate comparison,
+# then the host hotspots of 16 worlds. JSON and run.log under $OUT (default bench/results/gpu).
+set -u
+OUT=${OUT:-bench/results/gpu}
+mkdir -p "$OUT"
+export OMP_NUM_THREADS=2
+. "$(dirname "$0")/gpu_env.sh"
+LOG="$OUT/run.log"
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$LOG"
+step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; echo "$name rc $?" >> "$LOG"; }
+step tests 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py
+step plume 120 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512}" \
+  --json "$OUT/plume.json"
+ROLL=(bench rollout --device cuda --drones-per-plume 1 --workers '')
+step warp 200 $G "${ROLL[@]}" --forward-backend warp --nworld 16,128 --steps 20 --warmup 200 --compare 16 \
+  --json "$OUT/rollout_warp.json"
+step numpy 150 $G "${ROLL[@]}" --nworld 128 --steps 20 --warmup 200 --compare 16 --json "$OUT/rollout_numpy.json"
+step hotspots 90 $G "${ROLL[@]}" --forward-backend warp --nworld 16 --steps 40 --warmup 200 --compare 0 \
+  --hotspots 40 --json "$OUT/rollout_warp16_hotspots.json"
+ls -la "$OUT" | tee -a "$LOG"
