@@ -12,12 +12,12 @@ LOG="$OUT/run.log"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$LOG"
 step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; echo "$name rc $?" >> "$LOG"; }
 step tests 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py
-step plume 120 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512}" \
+step plume 120 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512,1024,4096}" \
   --json "$OUT/plume.json"
 ROLL=(bench rollout --device cuda --drones-per-plume 1 --workers '')
-step warp 200 $G "${ROLL[@]}" --forward-backend warp --nworld 16,128 --steps 20 --warmup 200 --compare 16 \
+step warp 300 $G "${ROLL[@]}" --forward-backend warp --nworld 16,128,512 --steps 20 --warmup 200 --compare 16 \
   --json "$OUT/rollout_warp.json"
-step numpy 150 $G "${ROLL[@]}" --nworld 128 --steps 20 --warmup 200 --compare 16 --json "$OUT/rollout_numpy.json"
 step hotspots 90 $G "${ROLL[@]}" --forward-backend warp --nworld 16 --steps 40 --warmup 200 --compare 0 \
   --hotspots 40 --json "$OUT/rollout_warp16_hotspots.json"
+step numpy 150 $G "${ROLL[@]}" --nworld 128 --steps 20 --warmup 200 --compare 16 --json "$OUT/rollout_numpy.json"
 ls -la "$OUT" | tee -a "$LOG"

@@ -118,7 +118,8 @@ class Mission:
     def reseed(self, seed: int = 0, seeds=None) -> None:
         """Restart every random stream; the next reset() follows from `seed` (or one seed per plume
         world: an int, or a numpy SeedSequence such as child p of SeedSequence(seed), which replays
-        world p of a mission seeded with `seed`).
+        world p of a mission seeded with `seed`; only the Phase-0 search's Levy legs differ for p > 0,
+        its stream taking the world's index too, planning/search.py).
 
         Every random draw of a world comes from that world's own streams (plume world p: layouts and
         plume seeds; drone i: spawns, vehicle disturbance, sensor noise, PF and search), so worlds
@@ -133,7 +134,8 @@ class Mission:
             plume_seqs = [s if isinstance(s, np.random.SeedSequence) else np.random.SeedSequence(int(s))
                           for s in seeds]
         self.plume_rngs = [np.random.default_rng(q) for q in plume_seqs]
-        drone_seqs = [d for q in plume_seqs for d in q.spawn(self.dpp)]
+        drone_seqs = [np.random.SeedSequence(q.entropy, spawn_key=(*q.spawn_key, d), pool_size=q.pool_size)
+                      for q in plume_seqs for d in range(self.dpp)]   # = q.spawn(dpp) of a fresh q, q unchanged
         self.drone_rngs = [np.random.default_rng(q) for q in drone_seqs]
         self.sensor.reset(self._draw_seeds(self.drone_rngs))
 

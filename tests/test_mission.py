@@ -49,13 +49,18 @@ def test_worlds_do_not_leak_into_each_other():
 def test_a_world_of_a_batched_mission_replays_alone_from_its_seed_sequence_child():
     """What bench rollout's batched-vs-separate comparison relies on: one-world Missions seeded
     with the children of SeedSequence(seed) step, under the same actions, exactly as the worlds of
-    one Mission seeded with `seed`."""
+    one Mission seeded with `seed` (for p > 0 until the search's first Levy leg, whose stream takes
+    the world's index too)."""
     actions = np.random.default_rng(2).uniform(-1, 1, size=(25, 3, 3))
     batched = rollout(Mission("stage1", nplume=3, seed=7, autoreset=False, plume_cfg=FAST_PLUME), actions)
-    for p, child in enumerate(np.random.SeedSequence(7).spawn(3)):
+    children = np.random.SeedSequence(7).spawn(3)
+    for p, child in enumerate(children):
         alone = rollout(Mission("stage1", nplume=1, seeds=[child], autoreset=False, plume_cfg=FAST_PLUME),
                         actions[:, p:p + 1])
         np.testing.assert_array_equal(alone[:, 0], batched[:, p])
+    # a SeedSequence is not used up: the same objects seed the same worlds again
+    again = rollout(Mission("stage1", nplume=3, seeds=children, autoreset=False, plume_cfg=FAST_PLUME), actions)
+    np.testing.assert_array_equal(again, batched)
 
 
 def test_shared_plume_gives_every_drone_the_same_gas_and_source():

@@ -104,11 +104,11 @@ class ParticleFilter:
     # --- updates ---
     def _streams(self, seed) -> list:
         seeds = np.asarray(seed, dtype=np.int64).reshape(-1)
-        if seeds.size == 1:
-            return [np.random.default_rng(q) for q in np.random.SeedSequence(int(seeds[0])).spawn(self.nworld)]
-        if seeds.size != self.nworld:
+        if seeds.size == self.nworld:        # checked first: one world's seed is its own stream's
+            return [np.random.default_rng(int(s)) for s in seeds]
+        if seeds.size != 1:
             raise ConfigError(f"seed has {seeds.size} entries; give one int or one per world ({self.nworld})")
-        return [np.random.default_rng(int(s)) for s in seeds]
+        return [np.random.default_rng(q) for q in np.random.SeedSequence(int(seeds[0])).spawn(self.nworld)]
 
     def reset(self, worlds=None, seeds=None) -> None:
         """Uniform prior over the bounds for the given worlds (all if None); seeds (W,) (full
