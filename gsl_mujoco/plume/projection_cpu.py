@@ -74,14 +74,21 @@ float* D = div.data + w * world;
 """ + _every_cell("DIV_CELL")
 
 # The colour-split layout of the SOR: colour c of row (i, j) holds the cells k = 2 m + s, m < nh,
-# s = (i + j + c) & 1. A cell's +-x and +-y neighbours are at the same (j, m) in the other colour's
-# planes and rows, its -z and +z neighbours at m - 1 + s and m + s of the other colour's row. Pads (odd
-# nz) and the guard before and after each colour (read by the -z of cell 0 and the +z of the last cell,
-# both with weight 0) hold 0 with 1/diag = 0, so they are never updated. EACH_SPLIT(COPY) calls
-# COPY(natural index, split index, c) for every cell, a row at a time (even k: colour (i + j) & 1).
+# s = (i + j + c) & 1. Within a colour's x-plane the rows are grouped by the parity of j (even j
+# first: row (i, j) is stored as row R(j) = (j & 1) nh_y + j / 2 of the plane, nh_y = ceil(ny / 2)),
+# so that across a group s is one value and every neighbour is at one offset: a cell's +-x neighbours
+# are at the same place in the other colour's neighbouring planes, its +-y neighbours in the other
+# group of the other colour's plane (rows R(j +- 1)), its -z and +z neighbours at m - 1 + s and
+# m + s of the other colour's row. A half-sweep thus runs one unit-stride loop per plane and group
+# (ny nh / 2 cells) instead of one per row (nh cells). Pads (odd nz) and the guard before and after
+# each colour hold 0 with 1/diag = 0, so they are never updated; the neighbours read across a group's
+# or a plane's edge have weight 0 (the faces there are not FLUID). EACH_SPLIT(COPY) calls COPY(natural
+# index, split index, c) for every cell, a row at a time (even k: colour (i + j) & 1).
 _SPLIT = _GRID + r"""
 const int nh = (nz + 1) / 2;
+const int nhy = (ny + 1) / 2;                          // rows of even j in a plane
 const long hrow = nh, hplane = (long)ny * nh, hworld = (long)nx * hplane, part = hworld + 2;
+#define ROW(J) ((long)(((J) & 1) * nhy + ((J) >> 1)))
 float* S = split.data + w * 6 * part;
 float* X[2] = {S + 1, S + part + 1};                  // p of each colour
 float* SB[2] = {S + 2 * part + 1, S + 3 * part + 1};  // b
@@ -89,7 +96,7 @@ float* SD[2] = {S + 4 * part + 1, S + 5 * part + 1};  // 1 / diag
 int* MS[2] = {split_mask.data + w * 2 * part + 1, split_mask.data + w * 2 * part + part + 1};   // face mask
 #define EACH_SPLIT(COPY) \
   for (int i = 0; i < nx; ++i) for (int j = 0; j < ny; ++j) { \
-    const long nat = i * plane + j * row, sp = i * hplane + j * hrow; const int c0 = (i + j) & 1; \
+    const long nat = i * plane + j * row, sp = i * hplane + ROW(j) * hrow; const int c0 = (i + j) & 1; \
     _Pragma("clang loop vectorize(assume_safety)") \
     for (int m = 0; m < nz / 2; ++m) { COPY(nat + 2 * m, sp + m, c0) COPY(nat + 2 * m + 1, sp + m, 1 - c0) } \
     if (nz & 1) COPY(nat + nz - 1, sp + nz / 2, c0) }
@@ -103,6 +110,7 @@ const float* Dw = inv_diag.data + w * world;
 EACH_SPLIT(STATIC_COPY)
 #undef STATIC_COPY
 #undef EACH_SPLIT
+#undef ROW
 #undef BIT
 """
 
@@ -119,19 +127,20 @@ for (int it = 0; it < iterations; ++it)
   for (int c = 0; c < 2; ++c)
     for (int i = 0; i < nx; ++i) {
       const long pi = i * hplane, pim = (i > 0 ? i - 1 : 0) * hplane, pip = (i < nx - 1 ? i + 1 : nx - 1) * hplane;
-      for (int j = 0; j < ny; ++j) {
-        const long r = pi + j * hrow;
+      for (int g = 0; g < 2; ++g) {                    // the rows of even j, then of odd j
+        const long r = pi + g * nhy * hrow, n = (g == 0 ? nhy : ny / 2) * hrow;
+        // rows R(j - 1) - R(j) and R(j + 1) - R(j) across the group, in cells
+        const long dym = (g == 0 ? nhy - 1 : -nhy) * hrow, dyp = (g == 0 ? nhy : 1 - nhy) * hrow;
         const float* O = X[1 - c];
-        const float *om = O + pim + j * hrow, *op = O + pip + j * hrow;
-        const float *ojm = O + pi + (j > 0 ? j - 1 : 0) * hrow, *ojp = O + pi + (j < ny - 1 ? j + 1 : ny - 1) * hrow;
-        const int s = (i + j + c) & 1;
+        const float *om = O + pim - pi + r, *op = O + pip - pi + r, *ojm = O + r + dym, *ojp = O + r + dyp;
+        const int s = (i + g + c) & 1;
         const float *okm = O + r - 1 + s, *okp = O + r + s;
         float* x = X[c] + r;
         const float *bb = SB[c] + r, *dd = SD[c] + r;
         const int* mm = MS[c] + r;
         // colour c is written, only the other colour read: no two iterations touch the same cell
 #pragma clang loop vectorize(assume_safety)
-        for (int m = 0; m < nh; ++m) {
+        for (long m = 0; m < n; ++m) {
           const int mk = mm[m];
           const float acc = ((((BIT(mk, 0) * hx * om[m] + BIT(mk, 1) * hx * op[m]) + BIT(mk, 2) * hy * ojm[m])
                               + BIT(mk, 3) * hy * ojp[m]) + BIT(mk, 4) * hz * okm[m]) + BIT(mk, 5) * hz * okp[m];
@@ -145,6 +154,7 @@ EACH_SPLIT(OUT_COPY)
 #undef IN_COPY
 #undef OUT_COPY
 #undef EACH_SPLIT
+#undef ROW
 #undef BIT
 """
 

@@ -276,10 +276,16 @@ def sor_inverse_diagonal(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, inv_
 # The colour-split layout of the SOR (projection_cpu._SPLIT, shared by both launch layouts): per world a
 # flat row of 6 parts (p of colour 0 and 1, b of each, 1/diag of each), each part a guard, nx ny nh
 # cells (nh = ceil(nz / 2)) and a guard; the face mask likewise in 2 parts. Cell (i, j, k) is of colour
-# c = (i + j + k) & 1 and sits at offset 1 + (i ny + j) nh + k // 2 of its colour's part.
+# c = (i + j + k) & 1 and sits in row split_row(j) of its colour's plane i, at k // 2.
+@wp.func
+def split_row(j: int, ny: int) -> int:
+    """The rows of even j first, then those of odd j (projection_cpu._SPLIT's ROW)."""
+    return (j & 1) * ((ny + 1) // 2) + (j >> 1)
+
+
 @wp.func
 def split_offset(i: int, j: int, k: int, ny: int, nh: int) -> int:
-    return 1 + (i * ny + j) * nh + k // 2
+    return 1 + (i * ny + split_row(j, ny)) * nh + k // 2
 
 
 @wp.kernel
@@ -318,23 +324,25 @@ def sor_half_sweep(split: wp.array2d(dtype=float), split_fluid: wp.array2d(dtype
     p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p), launched over (nworld, nx, ny, nh); thread
     (i, j, m) updates the cell k = 2 m + s, s = (i + j + colour) & 1. Its +-x and +-y neighbours are
     cell m of the other colour's neighbouring rows (indices clamped; a clamped one has weight 0), its
-    -z and +z neighbours cells m - 1 + s and m + s of the other colour's row: the reads and the
-    arithmetic of projection_cpu._SOLVE, so both layouts give the same bits. Reads 1/diag, b, the
-    FLUID bits and the other colour only: ~10 B per cell and half-sweep."""
+    -z and +z neighbours cells m - 1 + s and m + s of the other colour's row: the arithmetic of
+    projection_cpu._SOLVE, so both layouts give the same fields (a weight-0 neighbour read elsewhere
+    can change only the sign of a zero). Reads 1/diag, b, the FLUID bits and the other colour only:
+    ~10 B per cell and half-sweep."""
     w, i, j, m = wp.tid()
     part = split_fluid.shape[1] // 2
     nh = (part - 2) // (nx * ny)
-    own = colour * part + 1 + (i * ny + j) * nh + m
+    rj = split_row(j, ny)
+    own = colour * part + 1 + (i * ny + rj) * nh + m
     d = split[w, 4 * part + own]
     if d > 0.0:
         other = (1 - colour) * part + 1
         s = (i + j + colour) & 1
         mk = int(split_fluid[w, own])
-        x_minus = split[w, other + (wp.max(i - 1, 0) * ny + j) * nh + m]
-        x_plus = split[w, other + (wp.min(i + 1, nx - 1) * ny + j) * nh + m]
-        y_minus = split[w, other + (i * ny + wp.max(j - 1, 0)) * nh + m]
-        y_plus = split[w, other + (i * ny + wp.min(j + 1, ny - 1)) * nh + m]
-        row = other + (i * ny + j) * nh
+        x_minus = split[w, other + (wp.max(i - 1, 0) * ny + rj) * nh + m]
+        x_plus = split[w, other + (wp.min(i + 1, nx - 1) * ny + rj) * nh + m]
+        y_minus = split[w, other + (i * ny + split_row(wp.max(j - 1, 0), ny)) * nh + m]
+        y_plus = split[w, other + (i * ny + split_row(wp.min(j + 1, ny - 1), ny)) * nh + m]
+        row = other + (i * ny + rj) * nh
         z_minus = split[w, row + m - 1 + s]
         z_plus = split[w, row + m + s]
         acc = (((((bit(mk, 0) * inv_h2[0] * x_minus + bit(mk, 1) * inv_h2[0] * x_plus) + bit(mk, 2) * inv_h2[1] * y_minus)
