@@ -26,7 +26,8 @@ along z (launch dim (nworld, nx, ny, nz / per_thread)): a whole column on the CP
 threads serially and per-thread cost dominates simple kernels, one cell on a GPU. For the same
 reason the CPU runs the projection of a world (divergence, all SOR sweeps, gradient correction) in
 one thread as native vectorised loops (projection_cpu.py), a GPU one SOR colour per launch
-(sor_sweep); both do the same updates in the same order, with the same arithmetic.
+(sor_half_sweep); both do the same updates in the same order, with the same arithmetic, in the same
+colour-split layout (split_offset).
 """
 from __future__ import annotations
 
