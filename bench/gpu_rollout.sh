@@ -12,7 +12,7 @@ LOG="$OUT/run.log"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$LOG"
 step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; echo "$name rc $?" >> "$LOG"; }
 step tests 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py
-step plume 120 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512,1024,4096}" \
+step plume 180 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512,1024,4096,8192}" \
   --json "$OUT/plume.json"
 ROLL=(bench rollout --device cuda --drones-per-plume 1 --workers '')
 step warp 300 $G "${ROLL[@]}" --forward-backend warp --nworld 16,128,512 --steps 20 --warmup 200 --compare 16 \
