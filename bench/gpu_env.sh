@@ -7,3 +7,9 @@ export PYTHONUNBUFFERED=1 MUJOCO_GL=egl OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 # proxsuite installs under cmeel.prefix, found through a .pth file that PYTHONPATH entries do not run
 for d in /tmp/site/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="${PYTHONPATH:-}:$d"; done
 G="python3 -m gsl_mujoco.cli"
+# start_log NAME: mkdir $OUT and open its log $OUT/NAME (as $LOG) with the card's name and memory
+start_log() {
+  mkdir -p "$OUT"
+  LOG="$OUT/$1"
+  { nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null || echo "no GPU"; } | tee "$LOG"
+}

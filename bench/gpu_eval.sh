@@ -8,11 +8,9 @@
 # `gsl eval --json` file per evaluation (records without traces) and eval.log under $OUT.
 set -u
 OUT=${OUT:-bench/results/gpu_eval}
-mkdir -p "$OUT"
 . "$(dirname "$0")/gpu_env.sh"
 EPIS=${EPISODES:-100}
-LOG="$OUT/eval.log"
-{ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null || echo "no GPU"; } | tee "$LOG"
+start_log eval.log
 IFS=';' read -r -a RUNS <<< "${EVALS:?set EVALS}"
 for spec in "${RUNS[@]}"; do
   IFS=':' read -r method stage policy sets action <<< "$spec"

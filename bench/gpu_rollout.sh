@@ -5,11 +5,9 @@
 # then the host hotspots of 16 worlds. JSON and run.log under $OUT (default bench/results/gpu).
 set -u
 OUT=${OUT:-bench/results/gpu}
-mkdir -p "$OUT"
 export OMP_NUM_THREADS=2
 . "$(dirname "$0")/gpu_env.sh"
-LOG="$OUT/run.log"
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$LOG"
+start_log run.log
 step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; echo "$name rc $?" >> "$LOG"; }
 step tests 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py
 step plume 180 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512,1024,4096,8192}" \

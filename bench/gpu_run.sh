@@ -7,11 +7,9 @@
 # (stage1.pt.. to evaluate instead of the shipped policies), ROW_WORKERS (processes per row, default 4).
 set -u
 OUT=${OUT:-bench/results/gpu}
-mkdir -p "$OUT"
 export OMP_NUM_THREADS=2
 . "$(dirname "$0")/gpu_env.sh"
-LOG="$OUT/run.log"
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$LOG"
+start_log run.log
 if [ -z "${SKIP_TESTS:-}" ]; then
 timeout 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py 2>&1 | tail -3 | tee -a "$LOG"
 GSL_VEHICLE_TEST_DEVICE=cuda timeout 150 python3 -m pytest -q -p no:cacheprovider \
