@@ -3,6 +3,7 @@
 # (bench/README.md): the CPU-vs-CUDA plume tests, the plume's fluid step as one CUDA graph per batch
 # size, and the closed loop with both forward-model backends and the batched-vs-separate comparison,
 # then the host hotspots of 16 worlds. JSON and run.log under $OUT (default bench/results/gpu).
+# Knobs: GRAPH_WORLDS, ROLLOUT_WORLDS (comma lists), QUICK (set: skip the hotspots and the numpy backend).
 set -u
 OUT=${OUT:-bench/results/gpu}
 export OMP_NUM_THREADS=2
@@ -13,9 +14,11 @@ step tests 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices
 step plume 180 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512,1024,4096,8192}" \
   --json "$OUT/plume.json"
 ROLL=(bench rollout --device cuda --drones-per-plume 1 --workers '')
-step warp 300 $G "${ROLL[@]}" --forward-backend warp --nworld 16,128,512 --steps 20 --warmup 200 --compare 16 \
+step warp 300 $G "${ROLL[@]}" --forward-backend warp --nworld "${ROLLOUT_WORLDS:-16,128,512}" --steps 20 --warmup 200 --compare 16 \
   --json "$OUT/rollout_warp.json"
+if [ -z "${QUICK:-}" ]; then
 step hotspots 90 $G "${ROLL[@]}" --forward-backend warp --nworld 16 --steps 40 --warmup 200 --compare 0 \
   --hotspots 40 --json "$OUT/rollout_warp16_hotspots.json"
 step numpy 150 $G "${ROLL[@]}" --nworld 128 --steps 20 --warmup 200 --compare 16 --json "$OUT/rollout_numpy.json"
+fi
 ls -la "$OUT" | tee -a "$LOG"
