@@ -32,6 +32,19 @@ def test_episode_options_are_shared_and_checked(capsys):
     assert "--episode-ids = '3,x' must be comma-separated integers" in capsys.readouterr().err
 
 
+def test_bench_comma_lists_are_parsed_and_checked_before_any_run(capsys):
+    parser = cli.build_parser()
+    args = parser.parse_args(["bench", "rollout", "--nworld", "1,16", "--workers", ""])
+    assert (args.nworld, args.drones_per_plume, args.workers) == ([1, 16], [1, 8], [])
+    assert parser.parse_args(["bench", "plume"]).graph_worlds == []
+    for argv, message in ((["rollout", "--nworld", "0"], "argument --nworld: '0': give one or more integers >= 1"),
+                          (["plume", "--graph-worlds", "4,x"], "argument --graph-worlds: '4,x' is not a comma list"),
+                          (["autonomy", "--worlds", ""], "argument --worlds: '': give one or more integers")):
+        with pytest.raises(SystemExit) as exit_:
+            parser.parse_args(["bench", *argv])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
 def test_train_rejects_evaluations_that_do_not_fill_the_plume_worlds(capsys):
     assert cli.main(["train", "--eval-episodes", "6", "--eval-drones-per-plume", "4"]) == 2
     assert "--eval-episodes = 6 must be a multiple of --eval-drones-per-plume = 4" in capsys.readouterr().err

@@ -1,6 +1,7 @@
 """Helpers shared by the benchmarks."""
 from __future__ import annotations
 
+import argparse
 import cProfile
 import pstats
 import time
@@ -9,13 +10,19 @@ import numpy as np
 
 
 def int_list(text: str) -> list:
+    """argparse type of the comma-list options (--nworld 1,16,64): integers >= 1, at least one."""
     try:
         values = [int(v) for v in str(text).split(",") if v.strip()]
     except ValueError:
-        raise ValueError(f"{text!r} is not a comma list of integers, e.g. 1,16,64") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma list of integers, e.g. 1,16,64") from None
     if not values or min(values) < 1:
-        raise ValueError(f"{text!r}: every entry must be an integer >= 1")
+        raise argparse.ArgumentTypeError(f"{text!r}: give one or more integers >= 1, e.g. 1,16,64")
     return values
+
+
+def int_list_or_none(text: str) -> list:
+    """int_list, or [] for '' (an option that can be skipped)."""
+    return int_list(text) if str(text).strip() else []
 
 
 def hotspots(profile: cProfile.Profile, steps: int, top: int) -> list:

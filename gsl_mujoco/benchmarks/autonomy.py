@@ -2,12 +2,14 @@
 planner, supervisor, search, RCBF) and of the whole closed loop, for 1 and for many worlds."""
 from __future__ import annotations
 
+from ._common import int_list
+
 NAME = "autonomy"
 HELP = "ms per step of each autonomy block (MLE, PF, KL, Gramians+planner, RCBF) and the closed loop"
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--worlds", default="1,16", help="comma list of world counts")
+    parser.add_argument("--worlds", type=int_list, default="1,16", help="comma list of world counts")
     parser.add_argument("--steps", type=int, default=300, help="timed control steps")
     parser.add_argument("--warmup", type=int, default=500,
                         help="untimed steps first, so that most drones have found the plume (Phase 1)")
@@ -19,10 +21,10 @@ def add_arguments(parser) -> None:
 def run(args) -> dict:
     from gsl_mujoco.mission import Mission
 
-    from ._common import int_list, run_mission
+    from ._common import run_mission
 
     out = {"device": args.device, "stage": args.stage, "vehicle": args.vehicle, "runs": []}
-    for w in int_list(args.worlds):
+    for w in args.worlds:
         m = Mission(f"stage{args.stage}", nplume=w, method="sac", vehicle=args.vehicle, device=args.device,
                     seed=0, autoreset=True, profile=True)
         res = run_mission(m, args.steps, args.warmup)

@@ -7,6 +7,8 @@ import json
 import statistics
 import time
 
+from ._common import int_list_or_none
+
 NAME = "plume"
 HELP = "plume world speed: concentration kernel vs numpy, wind step and phases, control step"
 
@@ -21,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--puffs", type=int, default=2048, help="active puffs per world")
     parser.add_argument("--points", type=int, default=65536, help="query points per world")
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats (median reported)")
-    parser.add_argument("--graph-worlds", default="",
+    parser.add_argument("--graph-worlds", type=int_list_or_none, default="",
                         help="comma list of nworld for the fluid step replayed as one graph (CUDA graph on a "
                              "GPU): world-steps/s against the card's DRAM bound ('' skips)")
 
@@ -78,8 +80,6 @@ def run(args) -> dict:
     from ..plume import PlumeWorld, WindField, concentration
     from ..plume.puffs import EXP_CUTOFF
     from ..warp_util import resolve_device
-    from ._common import int_list
-
     if args.puffs < 1 or args.points < 1 or args.repeats < 1:
         raise ConfigError(f"--puffs {args.puffs}, --points {args.points}, --repeats {args.repeats} "
                           f"must all be >= 1")
@@ -141,8 +141,7 @@ def run(args) -> dict:
     out["wind_worlds"] = WIND_WORLDS
 
     # --- the fluid step as one graph, per batch size (the rollout's path) ---
-    out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync)
-                         for n in (int_list(args.graph_worlds) if args.graph_worlds else [])]
+    out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync) for n in args.graph_worlds]
 
     # --- full control step: source, puffs, fluid substeps ---
     world = PlumeWorld(pcfg, 1, device)

@@ -8,14 +8,17 @@ import time
 
 import numpy as np
 
+from ._common import int_list, int_list_or_none
+
 NAME = "rollout"
 HELP = "agent steps/s of the batched rollout per nworld and drones_per_plume, block shares, memory"
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--device", default="cpu", help="cpu or cuda (plume and policy)")
-    parser.add_argument("--nworld", default="1,4,16", help="comma list of plume-world counts")
-    parser.add_argument("--drones-per-plume", default="1,8", help="comma list of drones per plume world")
+    parser.add_argument("--nworld", type=int_list, default="1,4,16", help="comma list of plume-world counts")
+    parser.add_argument("--drones-per-plume", type=int_list, default="1,8",
+                        help="comma list of drones per plume world")
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--warmup", type=int, default=400,
                         help="untimed steps first; 400 leaves ~60%% of the drones tracking (Phase 1, where the "
@@ -30,7 +33,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--hotspots", type=int, default=0, metavar="N",
                         help="profile the timed steps of each run (cProfile) and list its N functions with the "
                              "most own time (slows the run; 0: off)")
-    parser.add_argument("--workers", default="1,2",
+    parser.add_argument("--workers", type=int_list_or_none, default="1,2",
                         help="process counts to compare on the vector env, with the largest --nworld plume "
                              "worlds and each --drones-per-plume ('' skips)")
 
@@ -135,14 +138,14 @@ def run(args) -> dict:
     from gsl_mujoco.mission import Mission
     from gsl_mujoco.warp_util import resolve_device
 
-    from ._common import int_list, run_mission
+    from ._common import run_mission
 
     check_int("hotspots", args.hotspots, 0)
     device = resolve_device(args.device)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
            "forward_backend": args.forward_backend, "runs": []}
-    for dpp in int_list(args.drones_per_plume):
-        for n in int_list(args.nworld):
+    for dpp in args.drones_per_plume:
+        for n in args.nworld:
             gc.collect()              # free the previous run's arrays before counting this one's
             before = memory_bytes(device)
             m = Mission(f"stage{args.stage}", nplume=n, drones_per_plume=dpp, vehicle=args.vehicle,
@@ -158,7 +161,7 @@ def run(args) -> dict:
     if args.compare:
         out["batched_vs_separate"] = separate_vs_batched(args, args.compare)
     if args.workers:
-        plumes = max(int_list(args.nworld))
-        out["workers"] = [row for dpp in int_list(args.drones_per_plume)
-                          for row in workers_comparison(args, int_list(args.workers), plumes, dpp)]
+        plumes = max(args.nworld)
+        out["workers"] = [row for dpp in args.drones_per_plume
+                          for row in workers_comparison(args, args.workers, plumes, dpp)]
     return out
