@@ -35,6 +35,6 @@ def test_cpu_and_cuda_agree():
 def test_cuda_graph_replay_equals_eager_steps():
     u_graph, c_graph, w = run("cuda", graph=True)
     u_eager, c_eager, _ = run("cuda", graph=False)
-    assert w._graph is not None
+    assert w._graphs is not None
     np.testing.assert_array_equal(u_graph, u_eager)
     np.testing.assert_array_equal(c_graph, c_eager)

@@ -33,22 +33,32 @@ def test_step_clock_and_shapes():
     np.testing.assert_array_equal(world.seeds, [3, 4])
 
 
-def test_graph_replay_on_the_cpu_equals_eager_steps():
+def test_graph_replay_on_the_cpu_equals_eager_steps_with_any_number_of_threads():
     """The fluid step replayed from Warp's CPU capture gives the eager steps' fields bit for bit,
-    across a reset with new obstacles (the capture keeps the arrays, not their contents)."""
+    across a reset with new obstacles (the capture keeps the arrays, not their contents), whether the
+    worlds are replayed in one thread or split over two or three (uneven shares)."""
     fields = {}
-    for graph in (True, False):
+    for graph, threads in ((True, 1), (True, 2), (True, 3), (False, 1)):
         cfg = PlumeConfig(**SMALL)
-        world = PlumeWorld(cfg, 2, graph=graph)
+        world = PlumeWorld(cfg, 5, graph=graph, threads=threads)
+        assert len(world._shares) == threads
         for episode, radius in enumerate((3.0, 5.0)):
-            world.reset([3 + episode, 4], np.tile([10.0, 16.0, 2.0], (2, 1)),
-                        np.array([[[30.0, 16.0, 4.0, radius]]] * 2), [1, 0], direction=[0.0, 0.4])
+            world.reset([3 + episode, 4, 5, 6, 7], np.tile([10.0, 16.0, 2.0], (5, 1)),
+                        np.array([[[30.0, 16.0, 4.0, radius]]] * 5), [1, 0, 1, 1, 0],
+                        direction=[0.0, 0.4, 1.0, 2.0, 3.0])
             for _ in range(12):
                 world.step()
-        fields[graph] = (world.wind.velocity.numpy(), world.wind.pressure.numpy(), world.puffs.pos.numpy())
-        assert (world._graph is not None) == graph
-    for a, b in zip(fields[True], fields[False]):
-        np.testing.assert_array_equal(a, b)
+        fields[graph, threads] = (world.wind.velocity.numpy(), world.wind.pressure.numpy(),
+                                  world.puffs.pos.numpy())
+        assert (world._graphs is not None) == graph
+    assert np.abs(fields[False, 1][0]).max() > 0
+    for key in ((True, 1), (True, 2), (True, 3)):
+        for a, b in zip(fields[key], fields[False, 1]):
+            np.testing.assert_array_equal(a, b)
+    with pytest.raises(ConfigError, match="threads = 0 must be an integer >= 1"):
+        PlumeWorld(PlumeConfig(**SMALL), 2, threads=0)
+    with pytest.raises(ConfigError, match=r"worlds\(1, 1\): need integers 0 <= lo < hi <= nworld = 2"):
+        PlumeWorld(PlumeConfig(**SMALL), 2).wind.worlds(1, 1)
 
 
 def test_wind_at_cell_centres_equals_field():

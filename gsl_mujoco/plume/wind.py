@@ -26,6 +26,7 @@ means of u.
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 
@@ -212,6 +213,28 @@ class WindField:
         if self.profile:
             self.last_timings = {"advection": 1e3 * (t1 - t0), "forcing": 1e3 * (t2 - t1),
                                  "projection": 1e3 * (t3 - t2), "total": 1e3 * (t3 - t0)}
+
+    # the arrays with one entry per world (views of them make worlds())
+    _PER_WORLD = ("velocity", "_scratch", "_scratch2", "pressure", "_rhs", "solid", "_mask", "obstacles",
+                  "obstacle_counts", "_seeds", "_counter", "_target", "_mean", "_res_sum", "_res_cells",
+                  "_inv_diag")
+
+    def worlds(self, lo: int, hi: int) -> "WindField":
+        """The worlds lo..hi-1 as a WindField that shares this one's memory (views of every per-world
+        array): stepping it steps those worlds only, with the same bits (the kernels work per world).
+        PlumeWorld steps a share of the worlds per CPU thread this way."""
+        if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo < hi <= self.nworld):
+            raise ConfigError(f"worlds({lo!r}, {hi!r}): need integers 0 <= lo < hi <= nworld = {self.nworld}")
+        part = copy.copy(self)
+        for name in self._PER_WORLD:
+            setattr(part, name, getattr(self, name)[lo:hi])
+        part._sor_split = tuple(a[lo:hi] for a in self._sor_split)
+        part.nworld = hi - lo
+        part.shape = (part.nworld, *self.shape[1:])
+        part._dim = (part.nworld, *self._dim[1:])
+        part._sor_dim = (part.nworld, *self._sor_dim[1:])
+        part.last_timings = {}
+        return part
 
     # ------------------------------------------------------------------------------------------
     def mean_wind(self) -> np.ndarray:

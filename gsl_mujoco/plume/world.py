@@ -7,6 +7,8 @@ takes cfg.fluid_substeps fluid steps. Everything per step stays on the Warp devi
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import warp as wp
@@ -22,6 +24,15 @@ from .wind import WindField
 DRIFT_AXES = (1.0, 1.0, 0.0)
 # Salt of the drift's RNG stream, independent of the puffs' and the wind's (ours).
 DRIFT_SEED_SALT = 0xD81F_7A11
+
+
+def cpu_threads() -> int:
+    """Threads for the CPU plume: OMP_NUM_THREADS when set (worker processes set 1, one core each),
+    else the cores this process may run on."""
+    env = os.environ.get("OMP_NUM_THREADS", "")
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 @wp.kernel
@@ -91,7 +102,7 @@ class PlumeWorld:
     """WindField + PuffSet + source (OU drift when cfg.source_drift) + clock, for nworld worlds."""
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
-                 graph: bool = True):
+                 graph: bool = True, threads: int | None = None):
         self.cfg = cfg
         self.nworld = int(nworld)
         self.device = resolve_device(device)
@@ -105,7 +116,16 @@ class PlumeWorld:
         # at the first step after the kernels are loaded (on CUDA a CUDA graph, on the CPU Warp's API
         # capture, replayed in C++ without Python's per-launch cost); not while profiling.
         self._use_graph = graph and not profile
-        self._graph = None
+        self._graphs = None
+        # On the CPU the fluid steps of a control step replay as one graph per share of the worlds, the
+        # shares in parallel threads (Warp releases the GIL in a CPU replay; the worlds are independent,
+        # so the bits do not depend on the number of threads). threads: None = cpu_threads().
+        if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
+            raise ConfigError(f"threads = {threads!r} must be an integer >= 1 (or None: one per core)")
+        n = 1 if self.device != "cpu" or not self._use_graph else min(self.nworld, threads or cpu_threads())
+        bounds = np.linspace(0, self.nworld, n + 1).round().astype(int).tolist()
+        self._shares = list(zip(bounds[:-1], bounds[1:]))              # world ranges, one per thread
+        self._pool = ThreadPoolExecutor(n, thread_name_prefix="plume") if n > 1 else None
 
     def reset(self, seeds, sources, obstacles, counts, mean_speed=None, direction=None) -> None:
         """New episode: seeds int (nworld,), sources (nworld,3) [m] inside the domain and outside every
@@ -135,20 +155,23 @@ class PlumeWorld:
         if moving:
             self.drift.step(cfg.control_dt)
         self.puffs.step(cfg.control_dt, self.wind, self.drift.position if moving else None)
-        if self._graph is not None:
-            wp.capture_launch(self._graph)
-        elif self._use_graph and self._steps > 0:
-            with wp.ScopedCapture(device=self.device) as capture:
-                self._fluid_steps()
-            self._graph = capture.graph
-            wp.capture_launch(self._graph)
+        if self._graphs is None and self._use_graph and self._steps > 0:
+            self._graphs = []
+            for lo, hi in self._shares:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._fluid_steps(self.wind.worlds(lo, hi) if self._pool else self.wind)
+                self._graphs.append(capture.graph)
+        if self._graphs is None:                          # the first step loads the kernels
+            self._fluid_steps(self.wind)
+        elif self._pool is not None:
+            list(self._pool.map(wp.capture_launch, self._graphs))
         else:
-            self._fluid_steps()
+            wp.capture_launch(self._graphs[0])
         self._steps += 1
 
-    def _fluid_steps(self) -> None:
+    def _fluid_steps(self, wind: WindField) -> None:
         for _ in range(self.cfg.fluid_substeps):
-            self.wind.step(self.cfg.fluid_dt)
+            wind.step(self.cfg.fluid_dt)
 
     def concentration(self, points) -> np.ndarray:
         """C at points (nworld,P,3) -> (nworld,P) [kg/m^3], Eq. (puff_conc_final)."""
