@@ -125,7 +125,7 @@ class PlumeWorld:
         n = 1 if self.device != "cpu" or not self._use_graph else min(self.nworld, threads or cpu_threads())
         bounds = np.linspace(0, self.nworld, n + 1).round().astype(int).tolist()
         self._shares = list(zip(bounds[:-1], bounds[1:]))              # world ranges, one per thread
-        self._pool = ThreadPoolExecutor(n, thread_name_prefix="plume") if n > 1 else None
+        self._pool = ThreadPoolExecutor(n - 1, thread_name_prefix="plume") if n > 1 else None
 
     def reset(self, seeds, sources, obstacles, counts, mean_speed=None, direction=None) -> None:
         """New episode: seeds int (nworld,), sources (nworld,3) [m] inside the domain and outside every
@@ -163,10 +163,11 @@ class PlumeWorld:
                 self._graphs.append(capture.graph)
         if self._graphs is None:                          # the first step loads the kernels
             self._fluid_steps(self.wind)
-        elif self._pool is not None:
-            list(self._pool.map(wp.capture_launch, self._graphs))
-        else:
+        else:                                             # the first share in this thread
+            others = [self._pool.submit(wp.capture_launch, g) for g in self._graphs[1:]]
             wp.capture_launch(self._graphs[0])
+            for done in others:
+                done.result()
         self._steps += 1
 
     def _fluid_steps(self, wind: WindField) -> None:
