@@ -72,6 +72,32 @@ def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync) -> dict:
     return {"worlds": nworld, "ms_per_step": ms, "world_steps_per_s": nworld / (ms * 1e-3)}
 
 
+def _threaded_control_step(cfg, nworld: int, repeats: int) -> dict:
+    """Median ms of a control step of nworld plume worlds with their fluid steps in one thread and in
+    cpu_threads() threads, the two worlds stepped alternately (so that the machine's drift hits both)."""
+    import numpy as np
+
+    from ..plume import PlumeWorld
+    from ..plume.world import cpu_threads
+
+    counts = sorted({1, cpu_threads()})
+    worlds = {}
+    for n in counts:
+        world = PlumeWorld(cfg, nworld, "cpu", threads=n)
+        world.reset(np.arange(nworld), np.tile([40.0, 64.0, 2.0], (nworld, 1)), np.zeros((nworld, 0, 4)),
+                    np.zeros(nworld, int))
+        for _ in range(3):                            # kernels loaded, graphs captured
+            world.step()
+        worlds[n] = world
+    times = {n: [] for n in counts}
+    for _ in range(max(repeats, 3) * 4):
+        for n, world in worlds.items():
+            t = time.perf_counter()
+            world.step()
+            times[n].append(1e3 * (time.perf_counter() - t))
+    return {"worlds": nworld, "ms_per_step": {str(n): statistics.median(v) for n, v in times.items()}}
+
+
 def run(args) -> dict:
     import numpy as np
     import warp as wp
@@ -142,6 +168,10 @@ def run(args) -> dict:
 
     # --- the fluid step as one graph, per batch size (the rollout's path) ---
     out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync) for n in args.graph_worlds]
+
+    # --- CPU: the control step of WIND_WORLDS worlds in one thread vs one share per core, interleaved ---
+    if device == "cpu":
+        out["threaded_control_step"] = _threaded_control_step(pcfg, WIND_WORLDS, args.repeats)
 
     # --- full control step: source, puffs, fluid substeps ---
     world = PlumeWorld(pcfg, 1, device)
