@@ -55,8 +55,9 @@ def test_graph_replay_on_the_cpu_equals_eager_steps_with_any_number_of_threads()
     for key in ((True, 1), (True, 2), (True, 3)):
         for a, b in zip(fields[key], fields[False, 1]):
             np.testing.assert_array_equal(a, b)
-    with pytest.raises(ConfigError, match="threads = 0 must be an integer >= 1"):
-        PlumeWorld(PlumeConfig(**SMALL), 2, threads=0)
+    for bad in (0, 1.5, "2", True):
+        with pytest.raises(ConfigError, match=f"threads = {bad!r} must be an integer >= 1"):
+            PlumeWorld(PlumeConfig(**SMALL), 2, threads=bad)
     with pytest.raises(ConfigError, match=r"worlds\(1, 1\): need integers 0 <= lo < hi <= nworld = 2"):
         PlumeWorld(PlumeConfig(**SMALL), 2).wind.worlds(1, 1)
 

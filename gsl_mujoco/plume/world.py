@@ -120,7 +120,7 @@ class PlumeWorld:
         # On the CPU the fluid steps of a control step replay as one graph per share of the worlds, the
         # shares in parallel threads (Warp releases the GIL in a CPU replay; the worlds are independent,
         # so the bits do not depend on the number of threads). threads: None = cpu_threads().
-        if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
+        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ConfigError(f"threads = {threads!r} must be an integer >= 1 (or None: one per core)")
         n = 1 if self.device != "cpu" or not self._use_graph else min(self.nworld, threads or cpu_threads())
         bounds = np.linspace(0, self.nworld, n + 1).round().astype(int).tolist()
