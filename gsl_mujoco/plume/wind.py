@@ -105,7 +105,7 @@ class WindField:
         self._cpu_layout = layout == "cpu"
         self._per = nz if self._cpu_layout else 1
         self._dim = (W, nx, ny, nz // self._per)
-        # the SOR's colour-split scratch (wind_kernels.split_offset); the GPU keeps the mask's FLUID bits in uint8
+        # the SOR's colour-split scratch (wind_kernels.split_index); the GPU keeps the mask's FLUID bits in uint8
         self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
         self._sor_split = CPU.sor_scratch(W, cfg.grid, dev, wp.int32 if self._cpu_layout else wp.uint8)
         self._sor_dim = (W, nx, ny, (nz + 1) // 2)                          # one thread per cell of one colour

@@ -27,7 +27,7 @@ threads serially and per-thread cost dominates simple kernels, one cell on a GPU
 reason the CPU runs the projection of a world (divergence, all SOR sweeps, gradient correction) in
 one thread as native vectorised loops (projection_cpu.py), a GPU one SOR colour per launch
 (sor_half_sweep); both do the same updates in the same order, with the same arithmetic, in the same
-colour-split layout (split_offset).
+colour-split layout (split_index).
 """
 from __future__ import annotations
 
@@ -277,7 +277,7 @@ def sor_inverse_diagonal(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, inv_
 # The colour-split layout of the SOR (projection_cpu._SPLIT, shared by both launch layouts): per world a
 # flat row of 6 parts (p of colour 0 and 1, b of each, 1/diag of each), each part a guard, nx ny nh
 # cells (nh = ceil(nz / 2)) and a guard; the face mask likewise in 2 parts. Cell (i, j, k) is of colour
-# c = (i + j + k) & 1 and sits in row split_row(j) of its colour's plane i, at k // 2.
+# c = (i + j + k) & 1 and sits in row split_row(j) of its colour's plane i, at k // 2 (split_index).
 @wp.func
 def split_row(j: int, ny: int) -> int:
     """The rows of even j first, then those of odd j (projection_cpu._SPLIT's ROW)."""
@@ -285,8 +285,10 @@ def split_row(j: int, ny: int) -> int:
 
 
 @wp.func
-def split_offset(i: int, j: int, k: int, ny: int, nh: int) -> int:
-    return 1 + (i * ny + split_row(j, ny)) * nh + k // 2
+def split_index(i: int, j: int, k: int, part: int, ny: int, nz: int) -> int:
+    """Where cell (i, j, k) sits in a world's row of parts of `part` entries: its colour's part, then
+    the guard, its plane, its row and k // 2."""
+    return ((i + j + k) & 1) * part + 1 + (i * ny + split_row(j, ny)) * ((nz + 1) // 2) + k // 2
 
 
 @wp.kernel
@@ -295,7 +297,7 @@ def sor_split_static(mask: wp.array4d(dtype=wp.int32), inv_diag: wp.array4d(dtyp
     """Once per reset (GPU layout): 1/diag and the FLUID bits (0-5) of the face mask into the split layout."""
     w, i, j, k = wp.tid()
     part = split_fluid.shape[1] // 2
-    q = ((i + j + k) & 1) * part + split_offset(i, j, k, mask.shape[2], (mask.shape[3] + 1) // 2)
+    q = split_index(i, j, k, part, mask.shape[2], mask.shape[3])
     split[w, 4 * part + q] = inv_diag[w, i, j, k]
     split_fluid[w, q] = wp.uint8(mask[w, i, j, k] & 63)
 
@@ -305,7 +307,7 @@ def sor_split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: 
     """At the start of a solve (GPU layout): p and b into the split layout."""
     w, i, j, k = wp.tid()
     part = split.shape[1] // 6
-    q = ((i + j + k) & 1) * part + split_offset(i, j, k, p.shape[2], (p.shape[3] + 1) // 2)
+    q = split_index(i, j, k, part, p.shape[2], p.shape[3])
     split[w, q] = p[w, i, j, k]
     split[w, 2 * part + q] = b[w, i, j, k]
 
@@ -314,8 +316,7 @@ def sor_split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: 
 def sor_split_out(split: wp.array2d(dtype=float), p: wp.array4d(dtype=float)):
     """At the end of a solve (GPU layout): p back from the split layout."""
     w, i, j, k = wp.tid()
-    part = split.shape[1] // 6
-    p[w, i, j, k] = split[w, ((i + j + k) & 1) * part + split_offset(i, j, k, p.shape[2], (p.shape[3] + 1) // 2)]
+    p[w, i, j, k] = split[w, split_index(i, j, k, split.shape[1] // 6, p.shape[2], p.shape[3])]
 
 
 @wp.kernel
