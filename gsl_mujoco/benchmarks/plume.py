@@ -106,6 +106,7 @@ def run(args) -> dict:
     from ..plume import PlumeWorld, WindField, concentration
     from ..plume.puffs import EXP_CUTOFF
     from ..warp_util import resolve_device
+
     if args.puffs < 1 or args.points < 1 or args.repeats < 1:
         raise ConfigError(f"--puffs {args.puffs}, --points {args.points}, --repeats {args.repeats} "
                           f"must all be >= 1")

@@ -123,8 +123,8 @@ class PlumeWorld:
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ConfigError(f"threads = {threads!r} must be an integer >= 1 (or None: one per core)")
         n = 1 if self.device != "cpu" or not self._use_graph else min(self.nworld, threads or cpu_threads())
-        bounds = np.linspace(0, self.nworld, n + 1).round().astype(int).tolist()
-        self._shares = list(zip(bounds[:-1], bounds[1:]))              # world ranges, one per thread
+        self._shares = [(int(b[0]), int(b[-1]) + 1)                     # world ranges, one per thread
+                        for b in np.array_split(np.arange(self.nworld), n)]
         self._pool = ThreadPoolExecutor(n - 1, thread_name_prefix="plume") if n > 1 else None
 
     def reset(self, seeds, sources, obstacles, counts, mean_speed=None, direction=None) -> None:
@@ -159,7 +159,7 @@ class PlumeWorld:
             self._graphs = []
             for lo, hi in self._shares:
                 with wp.ScopedCapture(device=self.device) as capture:
-                    self._fluid_steps(self.wind.worlds(lo, hi) if self._pool else self.wind)
+                    self._fluid_steps(self.wind.worlds(lo, hi))
                 self._graphs.append(capture.graph)
         if self._graphs is None:                          # the first step loads the kernels
             self._fluid_steps(self.wind)
