@@ -182,9 +182,6 @@ class Mission:
             raise ConfigError(f"actions has shape {actions.shape}, expected ({self.nworld}, 3)")
         live = ~self.done
         r_prev = self.vehicle.position.copy()
-        pf = self.onboard.pf
-        if self.onboard.use_pf:              # the posterior before this step, for R^W1 (Eq. r_emd)
-            particles_prev, weights_prev, order_prev = pf.particles.copy(), pf.weights.copy(), pf.axis_order.copy()
         u_safe, safety = self.onboard.act(actions, r_prev, self.obstacles[self.plume_of],
                                           self.counts[self.plume_of])
         learn_mask = (safety["phase"] == 1) & live
@@ -216,13 +213,17 @@ class Mission:
         terminated = success | collision
         truncated = timeout | resampled
 
-        # R^W1 (Eq. r_emd): the PF only moves in Phase 1, so the shift is computed there only.
+        # R^W1 (Eq. r_emd): the PF only moves in Phase 1, so the shift is computed there only, against
+        # the posterior each world had before this step's update (every Phase-1 world was updated).
         delta_w1 = np.zeros(self.nworld)
         moved = np.flatnonzero(live & (phase == 1)) if self.onboard.use_pf else np.array([], int)
         with t("reward_w1"):
             if moved.size:
+                pf = self.onboard.pf
+                particles_prev, weights_prev, order_prev = pf.before
                 delta_w1[moved] = posterior_shift(particles_prev, weights_prev, pf.particles, pf.weights,
-                                                  pf.axis_order, order_prev, worlds=moved)
+                                                  pf.axis_order, order_prev, worlds=moved,
+                                                  moved=pf.resampled[moved])
         u_s = u_safe - safety["u_blend"]
         reward, terms = step_reward(cfg, delta_w1, r_prev, r, theta, u_s, success, timeout, collision)
         reward = np.where(live, reward, 0.0)

@@ -68,7 +68,7 @@ def wasserstein1_same_support(x, w_a, w_b, order=None) -> np.ndarray:
 
 
 def posterior_shift(particles_prev, weights_prev, particles, weights, order=None, order_prev=None,
-                    worlds=None) -> np.ndarray:
+                    worlds=None, moved=None) -> np.ndarray:
     """Delta W1 of Eq. (r_emd): the sum over the 3 coordinates of the marginal W1 shift [m] -> (n,)
     for the worlds (n,) (all W if None; the arrays are not copied for them).
 
@@ -76,7 +76,9 @@ def posterior_shift(particles_prev, weights_prev, particles, weights, order=None
     Worlds whose particles did not move (no resampling this step) take the same-support form. order
     (W, M, 3) and order_prev (W, N, 3), optional, are the stable argsorts of `particles` and
     `particles_prev` along axis 1 (ParticleFilter.axis_order now and before the update): with them
-    no world sorts.
+    no world sorts. moved (n,) bool, optional, says which of the worlds' particles changed (the PF's
+    `resampled`); without it they are compared point by point. Where it is False, particles_prev and
+    order_prev are not read (ParticleFilter.before keeps them only for the resampled worlds).
     """
     p0, p1 = np.asarray(particles_prev, dtype=np.float64), np.asarray(particles, dtype=np.float64)
     if p0.ndim != 3 or p1.ndim != 3 or p0.shape[2] != 3 or p1.shape[2] != 3 or p0.shape[0] != p1.shape[0]:
@@ -90,7 +92,14 @@ def posterior_shift(particles_prev, weights_prev, particles, weights, order=None
     order = _stable_sort(p1) if order is None else order
     rows = np.arange(p1.shape[0]) if worlds is None else np.asarray(worlds, dtype=np.int64).reshape(-1)
     out = np.zeros(rows.size)
-    same = (np.all(p0[rows] == p1[rows], axis=(1, 2)) if p0.shape == p1.shape else np.zeros(rows.size, bool))
+    if moved is not None:
+        same = ~np.asarray(moved, dtype=bool).reshape(-1)
+        if same.shape != rows.shape:
+            raise ValueError(f"moved has {same.size} entries, expected one per world ({rows.size})")
+    elif p0.shape == p1.shape:
+        same = np.all(p0[rows] == p1[rows], axis=(1, 2))
+    else:
+        same = np.zeros(rows.size, bool)
     # the weights are normalised once for the 3 coordinates
     if same.any():
         kept = rows[same]

@@ -47,15 +47,24 @@ def test_concentrates_on_the_true_source():
 
 
 def test_axis_order_is_the_sort_of_the_particles_through_updates_resamplings_and_resets():
-    """The cached per-coordinate sort (for the W1 reward) always equals a fresh stable argsort."""
+    """The cached per-coordinate sort (for the W1 reward) always equals a fresh stable argsort, and
+    `before` holds what the filter was before each update."""
     src, wind = np.array([[100.0, 60.0, 4.0]] * 3), np.array([[1.5, 0.4, 0.0]] * 3)
     model = ForwardModel(PLUME)
     pf = ParticleFilter(ParticleFilterConfig(particles=500), PLUME, nworld=3, seed=4)
     resampled = np.zeros(3, int)
     for step, r in enumerate(lawnmower(src, wind)):
         y = model.at(r[:, None], wind, src)[:, 0] + SENSOR.bias
-        pf.update(y, r, wind, mask=np.array([True, True, step % 2 == 0]))
+        mask = np.array([True, True, step % 2 == 0])
+        particles, weights, order = pf.particles.copy(), pf.weights.copy(), pf.axis_order.copy()
+        pf.update(y, r, wind, mask=mask)
         resampled += pf.resampled
+        # `before`: the posterior just before this update, where it ran (particles where they moved)
+        p_before, w_before, o_before = pf.before
+        np.testing.assert_array_equal(w_before[mask], weights[mask])
+        np.testing.assert_array_equal(p_before[pf.resampled], particles[pf.resampled])
+        np.testing.assert_array_equal(o_before[pf.resampled], order[pf.resampled])
+        assert np.array_equal(pf.particles[mask & ~pf.resampled], particles[mask & ~pf.resampled])
         if step == 30:
             pf.reset([1])
         np.testing.assert_array_equal(pf.axis_order, np.argsort(pf.particles, axis=1, kind="stable"))

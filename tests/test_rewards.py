@@ -88,6 +88,13 @@ def test_posterior_shift_mixes_resampled_and_reweighted_worlds():
         wasserstein1_weighted(now[1:2, :, d], w1[1:2], prev[1:2, :, d], w0[1:2]) for d in range(3)))
     with pytest.raises(ValueError, match="weights"):
         posterior_shift(prev, w0[:, :10], now, w1)
+    # told which worlds moved, it skips the comparison and reads no old particles where none moved
+    garbage = prev.copy()
+    garbage[[0, 2]] = np.nan
+    np.testing.assert_array_equal(posterior_shift(garbage, w0, now, w1, order, order_prev,
+                                                  moved=[False, True, False]), posterior_shift(prev, w0, now, w1))
+    with pytest.raises(ValueError, match="moved has 2 entries"):
+        posterior_shift(prev, w0, now, w1, moved=[True, False])
 
 
 @pytest.mark.parametrize("worlds, support", [(1, 1), (1, 2), (3, 7), (2, 8), (5, 129), (3, 300), (4, 2000),

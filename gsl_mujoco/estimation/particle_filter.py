@@ -57,6 +57,10 @@ class ParticleFilter:
         self.resampled = np.zeros(W, dtype=bool)
         self._order = np.zeros((W, n, 3), dtype=np.int64)            # axis_order's cache
         self._order_stale = np.ones(W, dtype=bool)
+        # each world's posterior just before its latest update (`before`), kept in place of copies
+        self._weights_before = np.zeros((W, n))
+        self._particles_before = np.zeros((W, n, 3))
+        self._order_before = np.zeros((W, n, 3), dtype=np.int64)
         self.reset()
 
     # --- summaries ---
@@ -95,6 +99,14 @@ class ParticleFilter:
             self._order[stale] = np.argsort(self.particles[stale], axis=1, kind="stable")
             self._order_stale[stale] = False
         return self._order
+
+    @property
+    def before(self) -> tuple:
+        """(particles, weights, order) of each world just before its latest update, for the W1 shift of
+        Eq. (r_emd). Kept as the update goes (its weights in every updated world, its particles and
+        their axis_order only in the resampled ones, whose particles move), so that no step copies the
+        whole ensemble: particles and order are current only where `resampled`."""
+        return self._particles_before, self._weights_before, self._order_before
 
     @property
     def ess(self) -> np.ndarray:
@@ -150,6 +162,8 @@ class ParticleFilter:
                               f"({self.nworld}, 3), ({self.nworld}, 3)")
         mask = np.ones(self.nworld, bool) if mask is None else np.asarray(mask, dtype=bool)
         self.resampled = np.zeros(self.nworld, dtype=bool)
+        masked = np.flatnonzero(mask)
+        self._weights_before[masked] = self.weights[masked]
         idx = np.flatnonzero(mask & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(wind), axis=1))
         if idx.size == 0:
             return
@@ -169,6 +183,8 @@ class ParticleFilter:
     def _resample(self, idx: np.ndarray, anchor=None) -> None:
         """Systematic resampling of worlds idx with Gaussian jitter, clipped to the bounds; then the
         defensive particles (the last ones) are redrawn, carrying prior_mass in all."""
+        self._order_before[idx] = self.axis_order[idx]
+        self._particles_before[idx] = self.particles[idx]
         est = np.einsum("wn,wnc->wc", self.weights[idx], self.particles[idx])
         spread = np.sqrt(np.einsum("wn,wnc->wc", self.weights[idx],
                                    (self.particles[idx] - est[:, None, :]) ** 2))           # (n,3)
