@@ -153,8 +153,11 @@ class Onboard:
         tracking = self.phase == 1
         self.phase1_steps[tracking] += 1
 
-        with t("kl"):
-            self.d_kl = np.where(valid, window_mismatch(self.mle.window(), theta_mle, self.forward, cfg.kl), 0.0)
+        with t("kl"):                    # for the worlds with an estimate only
+            rows = np.flatnonzero(valid)
+            self.d_kl = np.zeros(self.nworld)
+            if rows.size:
+                self.d_kl[rows] = window_mismatch(self.mle.window(rows), theta_mle[rows], self.forward, cfg.kl)
         with t("supervisor"):
             if self.use_pf:
                 fusing = tracking & valid if cfg.supervisor.pf_fusion == "mle_valid" else tracking
@@ -163,13 +166,17 @@ class Onboard:
             else:
                 self.theta_hat, self.w_fuse = theta_mle, np.zeros(self.nworld)
 
-        def conc_fn(points, thetas):
-            return self.forward.predict(points, u_f, thetas)
+        def conc_fn(rows):
+            """C(r; theta) of the worlds rows, each with its filtered wind."""
+            return lambda points, thetas: self.forward.predict(points, u_f[rows], thetas)
 
-        with t("gramian_planner"):
-            self.gramian.update(conc_fn, r, self.theta_hat, active=tracking & active)
-            self.v_emgr = np.where(tracking[:, None],
-                                   self.planner.velocity(conc_fn, r, self.theta_hat, self.gramian.W), 0.0)
+        with t("gramian_planner"):       # for the tracking worlds only (Algorithm 1's Phase 1)
+            learn, plan = np.flatnonzero(tracking & active), np.flatnonzero(tracking)
+            self.gramian.update(conc_fn(learn), r[learn], self.theta_hat[learn], worlds=learn)
+            self.v_emgr = np.zeros((self.nworld, 3))
+            if plan.size:
+                self.v_emgr[plan] = self.planner.velocity(conc_fn(plan), r[plan], self.theta_hat[plan],
+                                                          self.gramian.W[plan])
         with t("search"):
             self.v_search = self.search.velocity(r, wind)
         if self.use_rl:

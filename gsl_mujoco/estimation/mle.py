@@ -195,13 +195,16 @@ class MLE:
         self._count[idx] += 1
         self._dirty[idx] += 1
 
-    def window(self) -> dict:
+    def window(self, worlds=None) -> dict:
         """The window in time order (oldest first, left-aligned): 'y' (W,N), 'r' (W,N,3),
-        'wind' (W,N,3) filtered winds, 'mask' (W,N) bool, 'count' (W,) filled entries."""
+        'wind' (W,N,3) filtered winds, 'mask' (W,N) bool, 'count' (W,) filled entries; of the
+        worlds (index array (n,)) only, if given."""
         N = self.cfg.window
-        filled = np.minimum(self._count, N)
-        order = ((self._count - filled)[:, None] + np.arange(N)[None, :]) % N
-        take = lambda a: np.take_along_axis(a, order.reshape(order.shape + (1,) * (a.ndim - 2)), axis=1)
+        rows = slice(None) if worlds is None else np.asarray(worlds, dtype=np.int64).reshape(-1)
+        count = self._count[rows]
+        filled = np.minimum(count, N)
+        order = ((count - filled)[:, None] + np.arange(N)[None, :]) % N
+        take = lambda a: np.take_along_axis(a[rows], order.reshape(order.shape + (1,) * (a.ndim - 2)), axis=1)
         return {"y": take(self._y), "r": take(self._r), "wind": take(self._u),
                 "mask": np.arange(N)[None, :] < filled[:, None], "count": filled}
 

@@ -94,16 +94,18 @@ class ObservabilityGramian:
         self.Wc[sel] = 0.0
         self.local[sel] = 0.0
 
-    def update(self, conc_fn, r, theta_hat, active=None) -> np.ndarray:
-        """One step of Eq. (W_accum) at positions r (W, 3) about theta_hat (W, 3); worlds with
-        active False (bool (W,)) are left untouched. Returns a copy of W_k (W, 3, 3)."""
-        r = _vectors("r", r, self.nworld)
-        theta_hat = _vectors("theta_hat", theta_hat, self.nworld)
-        loc = local_gramian(sensitivity(conc_fn, r, theta_hat, self.cfg.eps), self.cfg.eps)
-        m = np.ones(self.nworld, bool) if active is None else np.asarray(active, bool)
-        self.W[m] = self.cfg.gamma_w * self.W[m] + loc[m]
-        self.Wc[m] += loc[m]
-        self.local[m] = loc[m]
+    def update(self, conc_fn, r, theta_hat, worlds=None) -> np.ndarray:
+        """One step of Eq. (W_accum) in the given worlds (index array (n,); None: all) at positions
+        r (n, 3) about theta_hat (n, 3), conc_fn over those n worlds; the other worlds are left
+        untouched (no decay, no accumulation). Returns a copy of W_k (W, 3, 3)."""
+        rows = np.arange(self.nworld) if worlds is None else np.asarray(worlds, dtype=np.int64).reshape(-1)
+        r = _vectors("r", r, rows.size)
+        theta_hat = _vectors("theta_hat", theta_hat, rows.size)
+        if rows.size:
+            loc = local_gramian(sensitivity(conc_fn, r, theta_hat, self.cfg.eps), self.cfg.eps)
+            self.W[rows] = self.cfg.gamma_w * self.W[rows] + loc
+            self.Wc[rows] += loc
+            self.local[rows] = loc
         return self.W.copy()
 
     @property
