@@ -80,3 +80,16 @@ def test_the_benchmark_policy_repeats_and_leaves_the_torch_rng_alone():
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(a, c)
     assert torch.equal(torch.rand(3), expected_next)
+
+
+def test_run_mission_reports_the_cost_outside_the_plume():
+    """The ceiling if the plume were free: the step's wall time less the plume block, per drone."""
+    from gsl_mujoco.benchmarks._common import run_mission
+    from gsl_mujoco.mission import Mission
+
+    m = Mission("stage1", nplume=2, drones_per_plume=2, vehicle="kinematic", profile=True)
+    res = run_mission(m, steps=3, warmup=2)
+    per_step = 1e3 * res["wall_s"] / res["steps"]
+    assert 0 < res["ms_per_step"]["plume"] < per_step
+    np.testing.assert_allclose(res["ms_per_agent_step_outside_plume"] * 4, per_step - res["ms_per_step"]["plume"])
+    assert res["agent_steps_per_s_if_plume_free"] > res["agent_steps_per_s"]

@@ -64,6 +64,11 @@ def run_mission(mission, steps: int, warmup: int, policy=None, seed: int = 0, to
            "agent_steps_per_s": steps * W / wall, "phase1_fraction": tracking / (steps * W),
            "ms_per_step": blocks,
            "share": {k: v / (1e3 * wall / steps) for k, v in blocks.items()}}
+    # what the rest of the loop (autonomy, vehicle, policy, bookkeeping) costs per drone: the ceiling of
+    # this process if the plume were free
+    rest = 1e3 * wall / steps - blocks.get("plume", 0.0)
+    out["ms_per_agent_step_outside_plume"] = rest / W
+    out["agent_steps_per_s_if_plume_free"] = 1e3 * W / rest if rest > 0 else None
     if profile is not None:
         out["hotspots"] = hotspots(profile, steps, top)
     return out
