@@ -55,15 +55,35 @@ def _plume_puffs(cfg, n: int, device: str):
     return puffs
 
 
-def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync) -> dict:
-    """Median ms of `STEPS_PER_REPEAT` fluid steps of `nworld` worlds replayed from one captured graph."""
+def _open_wind(cfg, nworld: int, device: str, **kw):
+    """A WindField of nworld worlds without obstacles, reset (WindField keywords: kw)."""
     import numpy as np
-    import warp as wp
 
     from ..plume import WindField
 
-    wind = WindField(cfg, nworld, device)
+    wind = WindField(cfg, nworld, device, **kw)
     wind.reset(np.arange(nworld), np.zeros((nworld, 0, 4)), np.zeros(nworld, int))
+    return wind
+
+
+def _open_plume(cfg, nworld: int, device: str, **kw):
+    """A PlumeWorld of nworld worlds without obstacles, each source at (40, 64, 2) m, reset (kw:
+    PlumeWorld keywords)."""
+    import numpy as np
+
+    from ..plume import PlumeWorld
+
+    world = PlumeWorld(cfg, nworld, device, **kw)
+    world.reset(np.arange(nworld), np.tile([40.0, 64.0, 2.0], (nworld, 1)), np.zeros((nworld, 0, 4)),
+                np.zeros(nworld, int))
+    return world
+
+
+def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync) -> dict:
+    """Median ms of `STEPS_PER_REPEAT` fluid steps of `nworld` worlds replayed from one captured graph."""
+    import warp as wp
+
+    wind = _open_wind(cfg, nworld, device)
     wind.step()                                        # kernels loaded before the capture
     with wp.ScopedCapture(device=device) as capture:
         for _ in range(STEPS_PER_REPEAT):
@@ -75,17 +95,12 @@ def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync) -> dict:
 def _threaded_control_step(cfg, nworld: int, repeats: int) -> dict:
     """Median ms of a control step of nworld plume worlds with their fluid steps in one thread and in
     cpu_threads() threads, the two worlds stepped alternately (so that the machine's drift hits both)."""
-    import numpy as np
-
-    from ..plume import PlumeWorld
     from ..plume.world import cpu_threads
 
     counts = sorted({1, cpu_threads()})
     worlds = {}
     for n in counts:
-        world = PlumeWorld(cfg, nworld, "cpu", threads=n)
-        world.reset(np.arange(nworld), np.tile([40.0, 64.0, 2.0], (nworld, 1)), np.zeros((nworld, 0, 4)),
-                    np.zeros(nworld, int))
+        world = _open_plume(cfg, nworld, "cpu", threads=n)
         for _ in range(3):                            # kernels loaded, graphs captured
             world.step()
         worlds[n] = world
@@ -103,7 +118,7 @@ def run(args) -> dict:
     import warp as wp
 
     from ..config import ConfigError, PlumeConfig
-    from ..plume import PlumeWorld, WindField, concentration
+    from ..plume import concentration
     from ..plume.puffs import EXP_CUTOFF
     from ..warp_util import resolve_device
 
@@ -142,9 +157,7 @@ def run(args) -> dict:
 
     # --- wind solver: one fluid step on the default 64x32x32 grid, nworld 1, and its phases ---
     pcfg = PlumeConfig()
-    none = np.zeros((1, 0, 4))
-    wind = WindField(pcfg, 1, device, profile=True)
-    wind.reset([0], none, [0])
+    wind = _open_wind(pcfg, 1, device, profile=True)
     for _ in range(3):
         wind.step()
     phases = {}
@@ -160,8 +173,7 @@ def run(args) -> dict:
     out["grid"] = list(pcfg.grid)
 
     # --- batched wind throughput ---
-    many = WindField(pcfg, WIND_WORLDS, device)
-    many.reset(np.arange(WIND_WORLDS), np.zeros((WIND_WORLDS, 0, 4)), np.zeros(WIND_WORLDS, int))
+    many = _open_wind(pcfg, WIND_WORLDS, device)
     many.step()
     ms = _median_ms(many.step, args.repeats, sync)
     out["wind_world_steps_per_s"] = WIND_WORLDS / (ms * 1e-3)
@@ -175,8 +187,7 @@ def run(args) -> dict:
         out["threaded_control_step"] = _threaded_control_step(pcfg, WIND_WORLDS, args.repeats)
 
     # --- full control step: source, puffs, fluid substeps ---
-    world = PlumeWorld(pcfg, 1, device)
-    world.reset([0], [[40.0, 64.0, 2.0]], none, [0])
+    world = _open_plume(pcfg, 1, device)
     for _ in range(20):                       # some puffs in flight, kernels compiled
         world.step()
     out["plume_control_step_ms"] = _median_ms(world.step, args.repeats, sync)
