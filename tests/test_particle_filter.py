@@ -46,9 +46,10 @@ def test_concentrates_on_the_true_source():
     assert np.all(pf.particles >= pf.bounds[:, 0]) and np.all(pf.particles <= pf.bounds[:, 1])
 
 
-def test_axis_order_is_the_sort_of_the_particles_through_updates_resamplings_and_resets():
-    """The cached per-coordinate sort (for the W1 reward) always equals a fresh stable argsort, and
-    `before` holds what the filter was before each update."""
+def test_cached_summaries_are_those_of_the_particles_through_updates_resamplings_and_resets():
+    """The cached per-coordinate sort (for the W1 reward) always equals a fresh stable argsort, the
+    cached estimate and entropy equal those of the whole ensemble bit for bit (world 2 skips every
+    other update, so its cache stands), and `before` holds what the filter was before each update."""
     src, wind = np.array([[100.0, 60.0, 4.0]] * 3), np.array([[1.5, 0.4, 0.0]] * 3)
     model = ForwardModel(PLUME)
     pf = ParticleFilter(ParticleFilterConfig(particles=500), PLUME, nworld=3, seed=4)
@@ -68,6 +69,10 @@ def test_axis_order_is_the_sort_of_the_particles_through_updates_resamplings_and
         if step == 30:
             pf.reset([1])
         np.testing.assert_array_equal(pf.axis_order, np.argsort(pf.particles, axis=1, kind="stable"))
+        w = pf.weights
+        np.testing.assert_array_equal(pf.estimate, np.einsum("wn,wnc->wc", w, pf.particles))
+        np.testing.assert_array_equal(pf.entropy, -np.sum(np.where(w > 0, w * np.log(np.where(w > 0, w, 1.0)), 0.0),
+                                                          axis=1))
     assert np.all(resampled > 0)
 
 

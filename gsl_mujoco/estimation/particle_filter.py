@@ -61,19 +61,35 @@ class ParticleFilter:
         self._weights_before = np.zeros((W, n))
         self._particles_before = np.zeros((W, n, 3))
         self._order_before = np.zeros((W, n, 3), dtype=np.int64)
+        # estimate and entropy per world, recomputed only where the weights or particles changed
+        self._estimate, self._entropy = np.zeros((W, 3)), np.zeros(W)
+        self._summary_stale = np.ones(W, dtype=bool)
         self.reset()
 
     # --- summaries ---
     @property
     def estimate(self) -> np.ndarray:
         """theta_PF = sum_i w_i theta_i (W,3) [m]."""
-        return np.einsum("wn,wnc->wc", self.weights, self.particles)
+        self._summarise()
+        return self._estimate.copy()
 
     @property
     def entropy(self) -> np.ndarray:
         """H = -sum_i w_i ln w_i (W,) [nats], 0 ln 0 = 0; ln N_p for uniform weights."""
-        w = self.weights
-        return -np.sum(np.where(w > 0, w * np.log(np.where(w > 0, w, 1.0)), 0.0), axis=1)
+        self._summarise()
+        return self._entropy.copy()
+
+    def _summarise(self) -> None:
+        """Estimate and entropy of the worlds whose ensemble changed since they were last computed
+        (reset, update, resampling: in a step most worlds are not tracking, so theirs stand); a row's
+        numbers do not depend on which other rows are computed with it."""
+        stale = np.flatnonzero(self._summary_stale)
+        if stale.size == 0:
+            return
+        w = self.weights[stale]
+        self._estimate[stale] = np.einsum("wn,wnc->wc", w, self.particles[stale])
+        self._entropy[stale] = -np.sum(np.where(w > 0, w * np.log(np.where(w > 0, w, 1.0)), 0.0), axis=1)
+        self._summary_stale[stale] = False
 
     @property
     def spatial_entropy(self) -> np.ndarray:
@@ -135,7 +151,7 @@ class ParticleFilter:
             self.particles[w] = self.rngs[w].uniform(lo, hi, size=(self.cfg.particles, 3))
         self.weights[idx] = 1.0 / self.cfg.particles
         self.resampled[idx] = False
-        self._order_stale[idx] = True
+        self._order_stale[idx] = self._summary_stale[idx] = True
 
     def log_likelihood(self, y, r, wind, worlds) -> np.ndarray:
         """ln p(y | theta_i) (n,Np) of the worlds (n,): Eq. (pf_update)'s Gaussian on y - b - C(r; theta_i)
@@ -176,6 +192,7 @@ class ParticleFilter:
         w = np.exp(logw - top)                                         # log-sum-exp normalisation
         w /= np.where(ok, w.sum(axis=1), 1.0)[:, None]
         self.weights[idx[ok]] = w[ok]
+        self._summary_stale[idx[ok]] = True
         low = idx[ok][self.ess[idx[ok]] < self.cfg.ess_threshold * self.cfg.particles]
         if low.size:
             self._resample(low, None if anchor is None else np.asarray(anchor, dtype=float).reshape(-1, 3)[low])
@@ -195,7 +212,7 @@ class ParticleFilter:
         self.particles[idx] = np.clip(new, self.bounds[:, 0], self.bounds[:, 1])
         self._redraw_defensive(idx, anchor)
         self.resampled[idx] = True
-        self._order_stale[idx] = True
+        self._order_stale[idx] = self._summary_stale[idx] = True
 
     def _redraw_defensive(self, idx: np.ndarray, anchor) -> None:
         """Equal weights, then the last particles of worlds idx: n_anchor around `anchor` (rows
