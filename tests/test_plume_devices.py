@@ -5,6 +5,7 @@ import pytest
 import warp as wp
 
 from gsl_mujoco.config import PlumeConfig
+from gsl_mujoco.plume import WindField
 from gsl_mujoco.plume.world import PlumeWorld
 from gsl_mujoco.warp_util import init_warp
 
@@ -38,3 +39,16 @@ def test_cuda_graph_replay_equals_eager_steps():
     assert w._graphs is not None
     np.testing.assert_array_equal(u_graph, u_eager)
     np.testing.assert_array_equal(c_graph, c_eager)
+
+
+def test_cuda_sor_by_chunks_of_worlds_equals_all_worlds_at_once():
+    """WindField.sor_chunk_worlds changes the launch order only (the worlds are independent)."""
+    fields = []
+    for chunk in (0, 2):
+        wind = WindField(CFG, 3, "cuda", sor_chunk_worlds=chunk)
+        wind.reset([1, 2, 3], np.repeat(OBSTACLES, 3, axis=0), [2, 1, 0], direction=[0.3, 1.0, 2.0])
+        for _ in range(10):
+            wind.step()
+        fields.append((wind.velocity.numpy(), wind.pressure.numpy()))
+    np.testing.assert_array_equal(fields[0][0], fields[1][0])
+    np.testing.assert_array_equal(fields[0][1], fields[1][1])

@@ -85,15 +85,19 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
 def test_gpu_launch_layout_gives_the_cpu_result(order):
     """The GPU layout (one cell per thread, one launch per SOR colour), run on the CPU, gives
     bit-identical fields to the CPU layout (columns per thread, native advection and projection),
-    with either backtrace of the advection."""
+    with either backtrace of the advection, and so does it with the SOR run one world at a time."""
     fields = []
-    for layout in ("cpu", "gpu"):
-        wf = WindField(PlumeConfig(grid=GRID, viscosity=5.0, advection_order=order), nworld=2, layout=layout)
+    for layout, chunk in (("cpu", 0), ("gpu", 0), ("gpu", 1)):
+        wf = WindField(PlumeConfig(grid=GRID, viscosity=5.0, advection_order=order), nworld=2, layout=layout,
+                       sor_chunk_worlds=chunk)
         wf.reset([3, 4], np.repeat(SPHERES, 2, axis=0), [2, 2])
         for _ in range(3):
             wf.step()
         fields.append((wf.velocity.numpy(), wf.pressure.numpy()))
-    assert np.array_equal(fields[0][0], fields[1][0]) and np.array_equal(fields[0][1], fields[1][1])
+    for velocity, pressure in fields[1:]:
+        assert np.array_equal(fields[0][0], velocity) and np.array_equal(fields[0][1], pressure)
+    with pytest.raises(ConfigError, match=r"sor_chunk_worlds = -1 is outside the allowed range \[0, inf\]"):
+        WindField(PlumeConfig(grid=GRID), sor_chunk_worlds=-1)
 
 
 def test_no_mean_flow_into_obstacles():

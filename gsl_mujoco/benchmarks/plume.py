@@ -26,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--graph-worlds", type=int_list_or_none, default="",
                         help="comma list of nworld for the fluid step replayed as one graph (CUDA graph on a "
                              "GPU): world-steps/s against the card's DRAM bound ('' skips)")
+    parser.add_argument("--sor-chunks", type=int_list_or_none, default="",
+                        help="comma list of WindField.sor_chunk_worlds to time besides 0 (all worlds at once) in "
+                             "each --graph-worlds run: GPU layout, the SOR sweeps of that many worlds at a time")
 
 
 def _median_ms(fn, repeats: int, sync) -> float:
@@ -79,17 +82,18 @@ def _open_plume(cfg, nworld: int, device: str, **kw):
     return world
 
 
-def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync) -> dict:
+def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync, sor_chunk_worlds: int = 0) -> dict:
     """Median ms of `STEPS_PER_REPEAT` fluid steps of `nworld` worlds replayed from one captured graph."""
     import warp as wp
 
-    wind = _open_wind(cfg, nworld, device)
+    wind = _open_wind(cfg, nworld, device, sor_chunk_worlds=sor_chunk_worlds)
     wind.step()                                        # kernels loaded before the capture
     with wp.ScopedCapture(device=device) as capture:
         for _ in range(STEPS_PER_REPEAT):
             wind.step()
     ms = _median_ms(lambda: wp.capture_launch(capture.graph), repeats, sync) / STEPS_PER_REPEAT
-    return {"worlds": nworld, "ms_per_step": ms, "world_steps_per_s": nworld / (ms * 1e-3)}
+    return {"worlds": nworld, "sor_chunk_worlds": sor_chunk_worlds, "ms_per_step": ms,
+            "world_steps_per_s": nworld / (ms * 1e-3)}
 
 
 def _threaded_control_step(cfg, nworld: int, repeats: int) -> dict:
@@ -180,7 +184,8 @@ def run(args) -> dict:
     out["wind_worlds"] = WIND_WORLDS
 
     # --- the fluid step as one graph, per batch size (the rollout's path) ---
-    out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync) for n in args.graph_worlds]
+    out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync, chunk)
+                         for n in args.graph_worlds for chunk in [0, *args.sor_chunks] if chunk < n]
 
     # --- CPU: the control step of WIND_WORLDS worlds in one thread vs one share per core, interleaved ---
     if device == "cpu":

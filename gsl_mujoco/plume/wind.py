@@ -34,7 +34,7 @@ import numpy as np
 import warp as wp
 
 from ..config import ConfigError, PlumeConfig, check_obstacles
-from ..config._validate import check_range
+from ..config._validate import check_int, check_range
 from ..warp_util import resolve_device
 from . import wind_kernels as K
 from . import advection_cpu, forcing_cpu
@@ -56,11 +56,13 @@ class WindField:
     (int32 (nworld,)), h (vec3 cell size [m]), nworld, cfg, device. With profile=True, step() fills
     last_timings with ms per phase {"advection" (incl. viscosity), "forcing" (incl. the OU update),
     "projection", "total"}, synchronising the device between phases. layout: the launch layout,
-    "cpu" or "gpu" (default: the device's); the two give the same numbers.
+    "cpu" or "gpu" (default: the device's); the two give the same numbers. sor_chunk_worlds (GPU
+    layout): run all the SOR sweeps of this many worlds before the next ones (0: every launch spans all
+    worlds); the same numbers, see _sor_solve.
     """
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
-                 layout: str | None = None):
+                 layout: str | None = None, sor_chunk_worlds: int = 0):
         if not isinstance(cfg, PlumeConfig):
             raise ConfigError(f"cfg = {cfg!r} must be a PlumeConfig")
         if isinstance(nworld, bool) or int(nworld) != nworld or nworld < 1:
@@ -70,6 +72,8 @@ class WindField:
         self.device = resolve_device(device)
         self.profile = bool(profile)
         self.last_timings: dict = {}
+        check_int("sor_chunk_worlds", sor_chunk_worlds, 0)
+        self.sor_chunk_worlds = int(sor_chunk_worlds)
         nx, ny, nz = cfg.grid
         self.shape = (self.nworld, nx, ny, nz)
         dx, dy, dz = cfg.cell_size
@@ -308,21 +312,28 @@ class WindField:
     def _sor_solve(self, iterations: int) -> None:
         """`iterations` red-black SOR sweeps of L p = b (p = self.pressure, b = self._rhs) from the p it
         holds, in the colour-split layout: one native loop per world on the CPU, on a GPU p and b split,
-        one launch per colour and p merged back."""
+        one launch per colour and p merged back. On a GPU the split arrays a sweep reads (13 B per cell,
+        0.85 MB per world) stay in the card's L2 (50 MB on an H100) for a few dozen worlds only, so with
+        sor_chunk_worlds = n the 2 * iterations launches run for n worlds at a time, from L2 rather than
+        DRAM (docs/ROOFLINE.md section 14); the worlds are independent, so the bits do not change."""
         cfg, dev = self.cfg, self.device
         if self._cpu_layout:
             wp.launch(CPU.sor_solve_planes, dim=self.nworld,
                       inputs=[self.pressure, self._rhs, self._mask, *self._sor_split,
                               self._inv_h2, cfg.sor_omega, iterations], device=dev)
             return
-        split, fluid = self._sor_split
         nx, ny = cfg.grid[:2]
-        wp.launch(K.sor_split_in, dim=self.shape, inputs=[self.pressure, self._rhs, split], device=dev)
-        for _ in range(iterations):
-            for colour in (0, 1):
-                wp.launch(K.sor_half_sweep, dim=self._sor_dim,
-                          inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour, nx, ny], device=dev)
-        wp.launch(K.sor_split_out, dim=self.shape, inputs=[split, self.pressure], device=dev)
+        chunk = self.sor_chunk_worlds or self.nworld
+        for lo in range(0, self.nworld, chunk):
+            part = slice(lo, min(lo + chunk, self.nworld))
+            pressure, rhs, (split, fluid) = self.pressure[part], self._rhs[part], (a[part] for a in self._sor_split)
+            n = pressure.shape[0]
+            wp.launch(K.sor_split_in, dim=(n, *self.shape[1:]), inputs=[pressure, rhs, split], device=dev)
+            for _ in range(iterations):
+                for colour in (0, 1):
+                    wp.launch(K.sor_half_sweep, dim=(n, *self._sor_dim[1:]),
+                              inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour, nx, ny], device=dev)
+            wp.launch(K.sor_split_out, dim=(n, *self.shape[1:]), inputs=[split, pressure], device=dev)
 
     def _tick(self) -> float:
         if self.profile:
