@@ -127,7 +127,11 @@ class ParticleFilter:
     @property
     def ess(self) -> np.ndarray:
         """Effective sample size 1 / sum_i w_i^2 (W,)."""
-        return 1.0 / np.sum(self.weights ** 2, axis=1)
+        return self._ess(slice(None))
+
+    def _ess(self, rows) -> np.ndarray:
+        """ess of the worlds rows only (the same numbers per row)."""
+        return 1.0 / np.sum(self.weights[rows] ** 2, axis=1)
 
     # --- updates ---
     def _streams(self, seed) -> list:
@@ -193,7 +197,7 @@ class ParticleFilter:
         w /= np.where(ok, w.sum(axis=1), 1.0)[:, None]
         self.weights[idx[ok]] = w[ok]
         self._summary_stale[idx[ok]] = True
-        low = idx[ok][self.ess[idx[ok]] < self.cfg.ess_threshold * self.cfg.particles]
+        low = idx[ok][self._ess(idx[ok]) < self.cfg.ess_threshold * self.cfg.particles]
         if low.size:
             self._resample(low, None if anchor is None else np.asarray(anchor, dtype=float).reshape(-1, 3)[low])
 
