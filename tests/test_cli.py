@@ -74,3 +74,13 @@ def test_bench_host_names_the_cpu_and_its_vector_extension(tmp_path):
     assert cpu_info(info)["simd"] == "avx512f"
     assert cpu_info(tmp_path / "missing") == {}
 
+
+
+def test_bench_rollout_plume_grid_reaches_the_mission(capsys):
+    from gsl_mujoco.benchmarks import rollout
+    from gsl_mujoco.mission import Mission
+
+    args = cli.build_parser().parse_args(["bench", "rollout", "--plume-grid", "8,4,4"])
+    assert Mission("stage1", nplume=2, **rollout.mission_kwargs(args)).plume.wind.shape == (2, 8, 4, 4)
+    assert cli.main(["bench", "rollout", "--plume-grid", "16,8", "--workers", ""]) == 2
+    assert "--plume-grid [16, 8]: give three cell counts NX,NY,NZ" in capsys.readouterr().err

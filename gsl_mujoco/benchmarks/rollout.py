@@ -30,6 +30,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--forward-backend", choices=("numpy", "warp"), default="numpy",
                         help="the estimators' forward model (ForwardConfig.backend): numpy on the host, or "
                              "Warp kernels on --device")
+    parser.add_argument("--plume-grid", type=int_list_or_none, default="", metavar="NX,NY,NZ",
+                        help="the plume's grid instead of the stage's 64,32,32 (e.g. 16,8,8: the host's cost per "
+                             "agent step at large --nworld on a CPU; its plume figures are then not the paper's)")
     parser.add_argument("--hotspots", type=int, default=0, metavar="N",
                         help="profile the timed steps of each run (cProfile) and list its N functions with the "
                              "most own time (slows the run; 0: off)")
@@ -69,9 +72,16 @@ def memory_bytes(device: str):
         return None
 
 
-def backend(args) -> dict:
-    """Mission keywords that select the forward model's backend."""
-    return {"autonomy_overrides": {"forward.backend": args.forward_backend}}
+def mission_kwargs(args) -> dict:
+    """Mission keywords of the options: the forward model's backend, and the plume's grid if given."""
+    from gsl_mujoco.config import ConfigError, PlumeConfig
+
+    kw = {"autonomy_overrides": {"forward.backend": args.forward_backend}}
+    if args.plume_grid:
+        if len(args.plume_grid) != 3:
+            raise ConfigError(f"--plume-grid {args.plume_grid}: give three cell counts NX,NY,NZ (e.g. 16,8,8)")
+        kw["plume_cfg"] = PlumeConfig(grid=tuple(args.plume_grid))
+    return kw
 
 
 def separate_vs_batched(args, n: int) -> dict:
@@ -82,7 +92,7 @@ def separate_vs_batched(args, n: int) -> dict:
     from gsl_mujoco.mission import Mission
 
     stage = f"stage{args.stage}"
-    kw = dict(vehicle=args.vehicle, device=args.device, **backend(args))
+    kw = dict(vehicle=args.vehicle, device=args.device, **mission_kwargs(args))
     children = np.random.SeedSequence(0).spawn(n)
     singles = [Mission(stage, nplume=1, seeds=[children[i]], **kw) for i in range(n)]
 
@@ -116,7 +126,7 @@ def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
     out = []
     for workers in counts:
         env = GSLVectorEnv(f"stage{args.stage}", num_plumes=plumes, drones_per_plume=dpp, vehicle=args.vehicle,
-                           device=args.device, seed=0, workers=workers, **backend(args))
+                           device=args.device, seed=0, workers=workers, **mission_kwargs(args))
         env.reset(seed=0)
         rng = np.random.default_rng(0)
         for _ in range(args.warmup):
@@ -134,6 +144,7 @@ def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
 
 
 def run(args) -> dict:
+    from gsl_mujoco.config import PlumeConfig
     from gsl_mujoco.config._validate import check_int
     from gsl_mujoco.mission import Mission
     from gsl_mujoco.warp_util import resolve_device
@@ -143,13 +154,14 @@ def run(args) -> dict:
     check_int("hotspots", args.hotspots, 0)
     device = resolve_device(args.device)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
-           "forward_backend": args.forward_backend, "runs": []}
+           "forward_backend": args.forward_backend, "runs": [],
+           "plume_grid": list(mission_kwargs(args).get("plume_cfg", PlumeConfig()).grid)}
     for dpp in args.drones_per_plume:
         for n in args.nworld:
             gc.collect()              # free the previous run's arrays before counting this one's
             before = memory_bytes(device)
             m = Mission(f"stage{args.stage}", nplume=n, drones_per_plume=dpp, vehicle=args.vehicle,
-                        device=device, seed=0, profile=True, **backend(args))
+                        device=device, seed=0, profile=True, **mission_kwargs(args))
             used = memory_bytes(device)
             res = run_mission(m, args.steps, args.warmup, policy_forward("cuda" if device.startswith("cuda")
                                                                          else "cpu", m.nworld), top=args.hotspots)
