@@ -40,7 +40,9 @@ class ParticleFilter:
     """Weighted particle ensemble {theta_i, w_i} per world over the box `bounds`.
 
     Each world draws from its own random stream (`seed`: one int, split per world, or one per
-    world), so what happens in one world never changes another's draws."""
+    world), so what happens in one world never changes another's draws. The weights and particles
+    change only through reset(), update() and its resampling: the estimate, the entropy and the
+    axis order are cached per world on that basis."""
 
     def __init__(self, cfg: ParticleFilterConfig, plume_cfg: PlumeConfig, nworld: int = 1, bounds=None,
                  seed=0, sensor_cfg: SensorConfig | None = None,
