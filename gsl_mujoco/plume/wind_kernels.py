@@ -285,10 +285,17 @@ def split_row(j: int, ny: int) -> int:
 
 
 @wp.func
+def split_row_start(base: int, i: int, j: int, ny: int, nh: int) -> int:
+    """Where row (i, j) of a colour starts, that colour's entries starting at `base` (its part and
+    guard): its plane, then its row, each row nh = ceil(nz / 2) cells long."""
+    return base + (i * ny + split_row(j, ny)) * nh
+
+
+@wp.func
 def split_index(i: int, j: int, k: int, part: int, ny: int, nz: int) -> int:
     """Where cell (i, j, k) sits in a world's row of parts of `part` entries: its colour's part, then
     the guard, its plane, its row and k // 2."""
-    return ((i + j + k) & 1) * part + 1 + (i * ny + split_row(j, ny)) * ((nz + 1) // 2) + k // 2
+    return split_row_start(((i + j + k) & 1) * part + 1, i, j, ny, (nz + 1) // 2) + k // 2
 
 
 @wp.kernel
@@ -333,18 +340,17 @@ def sor_half_sweep(split: wp.array2d(dtype=float), split_fluid: wp.array2d(dtype
     w, i, j, m = wp.tid()
     part = split_fluid.shape[1] // 2
     nh = (part - 2) // (nx * ny)
-    rj = split_row(j, ny)
-    own = colour * part + 1 + (i * ny + rj) * nh + m
+    own = split_row_start(colour * part + 1, i, j, ny, nh) + m
     d = split[w, 4 * part + own]
     if d > 0.0:
         other = (1 - colour) * part + 1
         s = (i + j + colour) & 1
         mk = int(split_fluid[w, own])
-        x_minus = split[w, other + (wp.max(i - 1, 0) * ny + rj) * nh + m]
-        x_plus = split[w, other + (wp.min(i + 1, nx - 1) * ny + rj) * nh + m]
-        y_minus = split[w, other + (i * ny + split_row(wp.max(j - 1, 0), ny)) * nh + m]
-        y_plus = split[w, other + (i * ny + split_row(wp.min(j + 1, ny - 1), ny)) * nh + m]
-        row = other + (i * ny + rj) * nh
+        x_minus = split[w, split_row_start(other, wp.max(i - 1, 0), j, ny, nh) + m]
+        x_plus = split[w, split_row_start(other, wp.min(i + 1, nx - 1), j, ny, nh) + m]
+        y_minus = split[w, split_row_start(other, i, wp.max(j - 1, 0), ny, nh) + m]
+        y_plus = split[w, split_row_start(other, i, wp.min(j + 1, ny - 1), ny, nh) + m]
+        row = split_row_start(other, i, j, ny, nh)
         z_minus = split[w, row + m - 1 + s]
         z_plus = split[w, row + m + s]
         acc = (((((bit(mk, 0) * inv_h2[0] * x_minus + bit(mk, 1) * inv_h2[0] * x_plus) + bit(mk, 2) * inv_h2[1] * y_minus)
