@@ -153,15 +153,16 @@ def run(args) -> dict:
 
     check_int("hotspots", args.hotspots, 0)
     device = resolve_device(args.device)
+    kw = mission_kwargs(args)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
            "forward_backend": args.forward_backend, "runs": [],
-           "plume_grid": list(mission_kwargs(args).get("plume_cfg", PlumeConfig()).grid)}
+           "plume_grid": list(kw.get("plume_cfg", PlumeConfig()).grid)}
     for dpp in args.drones_per_plume:
         for n in args.nworld:
             gc.collect()              # free the previous run's arrays before counting this one's
             before = memory_bytes(device)
             m = Mission(f"stage{args.stage}", nplume=n, drones_per_plume=dpp, vehicle=args.vehicle,
-                        device=device, seed=0, profile=True, **mission_kwargs(args))
+                        device=device, seed=0, profile=True, **kw)
             used = memory_bytes(device)
             res = run_mission(m, args.steps, args.warmup, policy_forward("cuda" if device.startswith("cuda")
                                                                          else "cpu", m.nworld), top=args.hotspots)

@@ -323,10 +323,11 @@ class WindField:
                               self._inv_h2, cfg.sor_omega, iterations], device=dev)
             return
         nx, ny = cfg.grid[:2]
-        chunk = self.sor_chunk_worlds or self.nworld
-        for lo in range(0, self.nworld, chunk):
-            part = slice(lo, min(lo + chunk, self.nworld))
-            pressure, rhs, (split, fluid) = self.pressure[part], self._rhs[part], (a[part] for a in self._sor_split)
+        arrays = (self.pressure, self._rhs, *self._sor_split)
+        chunk = self.sor_chunk_worlds
+        parts = ([arrays] if not chunk or chunk >= self.nworld else        # views only where chunks are asked
+                 [tuple(a[lo:min(lo + chunk, self.nworld)] for a in arrays) for lo in range(0, self.nworld, chunk)])
+        for pressure, rhs, split, fluid in parts:
             n = pressure.shape[0]
             wp.launch(K.sor_split_in, dim=(n, *self.shape[1:]), inputs=[pressure, rhs, split], device=dev)
             for _ in range(iterations):
