@@ -192,6 +192,50 @@ def test_recovers_source_noise_free_within_one_fine_cell(backend):
     assert np.all(err <= mle.fine_spacing + 1e-9)
 
 
+def fused_host_search(mle, idx):
+    """MLE._search as a host loop over ForwardModel.correlation's scores, equal scores ranked by index:
+    the reference for the device search (mle_device.py)."""
+    cfg, model = mle.cfg, mle.forward
+    mask = np.arange(cfg.window)[None, :] < np.minimum(mle._count[idx], cfg.window)[:, None]
+    window = model.upload_window(centred(mle._y[idx], mask.astype(float)), mask, mle._r[idx], mle._u[idx])
+    score = lambda cand: model.correlation(window, cand, cfg.eps_mle, cfg.nonnegative)
+    top = lambda cand: np.take_along_axis(cand, np.argsort(-score(cand), axis=1, kind="stable")[:, :cfg.refine_top, None], 1)
+    lo, hi = mle.bounds[:, 0], mle.bounds[:, 1]
+    centres, spacing = top(np.broadcast_to(mle.coarse_grid, (len(idx),) + mle.coarse_grid.shape)), mle.coarse_spacing
+    for _ in range(cfg.refine_levels):
+        spacing = spacing / 2.0
+        centres = top(np.clip(centres[:, :, None, :] + mle_module._STENCIL * spacing, lo, hi).reshape(len(idx), -1, 3))
+    best = centres[:, 0]
+    for _ in range(cfg.polish_steps):
+        cand = np.clip(best[:, None, :] + mle_module._STENCIL * spacing, lo, hi)
+        step = np.argmax(score(cand), axis=1)
+        if np.all(step == mle_module._CENTRE):
+            break
+        best = cand[np.arange(len(idx)), step]
+    return best
+
+
+def test_device_search_gives_the_estimates_of_the_host_loop():
+    """The warp backend's search as kernels (masked hill-climb rounds, no memo) gives the very
+    estimates of the host loop over the same fused scores, along a survey and for any subset of
+    searching worlds (a world's estimate does not depend on which others search with it)."""
+    src, wind, path = survey(6, seed=3)
+    mle = MLE(MLEConfig(alpha=0.0, window=len(path), polish_steps=12), PLUME, nworld=6,
+              forward_cfg=ForwardConfig(backend="warp"))
+    model, rng, checked = ForwardModel(PLUME), np.random.default_rng(4), 0
+    for step, r in enumerate(path):
+        y = model.at(r[:, None], wind, src)[:, 0] + SensorConfig().bias + 3e-4 * rng.normal(size=len(src))
+        mle.add(y, r, wind)
+        if step % 40 == 39:
+            idx = np.arange(6)
+            got = mle._search(idx)
+            np.testing.assert_array_equal(got, fused_host_search(mle, idx))
+            np.testing.assert_array_equal(mle._search(np.array([4, 1])), got[[4, 1]])
+            checked += 1
+    assert checked == len(path) // 40
+    assert np.median(np.linalg.norm(got - src, axis=1)) < 5.0
+
+
 def test_search_by_blocks_of_worlds_gives_the_same_estimates(monkeypatch):
     """The numpy search scores blocks of whole worlds (cache-sized); the estimates are the very same
     as with all worlds in one block."""

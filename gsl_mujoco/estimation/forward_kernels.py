@@ -169,22 +169,29 @@ def cached_correlation(cache: wp.array3d(dtype=float), rows: wp.array(dtype=int)
     score[i, h] = projected_score(sums, eps, nonnegative)
 
 
-@wp.kernel
-def correlation(window: wp.array3d(dtype=float), hypotheses: wp.array3d(dtype=float), eps: float,
-                nonnegative: int, m: PlumeParams, score: wp.array2d(dtype=wp.float64)):
-    """Eq. (proj_mle) for hypothesis h of world w: (yc.a)^2 / (a.a - (1.a)^2 / n + eps) over the n window
-    samples of weight 1; sums in float64. window[w, j] = (yc, weight, r, u): the centred observation
-    (0 where weight 0), the weight (0 or 1), the sample's position and wind; hypotheses[w, h] =
-    (theta, todo): hypotheses with todo 0 score 0 without being evaluated."""
-    w, h = wp.tid()
-    if hypotheses[w, h, 3] == 0.0:
-        score[w, h] = wp.float64(0.0)
-        return
-    theta = wp.vec3(hypotheses[w, h, 0], hypotheses[w, h, 1], hypotheses[w, h, 2])
+@wp.func
+def window_score(window: wp.array3d(dtype=float), w: int, theta: wp.vec3, eps: float, nonnegative: int,
+                 m: PlumeParams) -> wp.float64:
+    """Eq. (proj_mle) of the hypothesis theta against window w: (yc.a)^2 / (a.a - (1.a)^2 / n + eps) over
+    the n window samples of weight 1; sums in float64. window[w, j] = (yc, weight, r, u): the centred
+    observation (0 where weight 0), the weight (0 or 1), the sample's position and wind."""
     sums = wp.vec4d()
     for j in range(window.shape[1]):
         if window[w, j, 1] > 0.0:
             r = wp.vec3(window[w, j, 2], window[w, j, 3], window[w, j, 4])
             u = wp.vec3(window[w, j, 5], window[w, j, 6], window[w, j, 7])
             sums = add_sample(sums, window[w, j, 0], concentration(r, u, theta, m))
-    score[w, h] = projected_score(sums, eps, nonnegative)
+    return projected_score(sums, eps, nonnegative)
+
+
+@wp.kernel
+def correlation(window: wp.array3d(dtype=float), hypotheses: wp.array3d(dtype=float), eps: float,
+                nonnegative: int, m: PlumeParams, score: wp.array2d(dtype=wp.float64)):
+    """window_score of hypothesis h of world w; hypotheses[w, h] = (theta, todo): hypotheses with
+    todo 0 score 0 without being evaluated."""
+    w, h = wp.tid()
+    if hypotheses[w, h, 3] == 0.0:
+        score[w, h] = wp.float64(0.0)
+        return
+    theta = wp.vec3(hypotheses[w, h, 0], hypotheses[w, h, 1], hypotheses[w, h, 2])
+    score[w, h] = window_score(window, w, theta, eps, nonnegative, m)

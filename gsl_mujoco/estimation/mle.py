@@ -5,13 +5,11 @@ forward model driven by the fractional-filtered wind, Eq. (gl_weights), recorded
 The search is coarse-to-fine: the coarse grid's predictions are cached per window slot (each new
 sample costs one column of H_coarse forward evaluations), so a coarse pass is one product per
 world; then `refine_levels` 3x3x3 stencils at halving spacing around the `refine_top` best points, and a
-hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum. The refinement and
-the hill-climb evaluate each distinct position once per search (ScoreMemo: about half the candidates
-repeat one). With the forward model's "warp" backend the coarse cache lives on the model's device and
-every score is a kernel (ForwardModel.cached_correlation for the coarse pass,
-ForwardModel.correlation for the refinement and the hill-climb); a search moves its window to the
-device once. With "numpy" the memo keeps predictions, and the scores are those of the full
-prediction arrays, bit for bit.
+hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum. With the forward model's "numpy"
+backend the refinement and the hill-climb predict each distinct position once per search (ScoreMemo:
+about half the candidates repeat one), and the scores are those of the full prediction arrays, bit
+for bit. With "warp" the coarse cache and the whole search live on the model's device
+(mle_device.py): a search moves its window there and its estimates back.
 """
 from __future__ import annotations
 
@@ -23,6 +21,7 @@ from ..config.estimation import ForwardConfig, MLEConfig
 from . import forward as forward_model
 from .forward import ForwardModel, check_bounds, source_bounds, world_blocks
 from .fractional import FractionalWindFilter
+from .mle_device import DeviceSearch
 
 __all__ = ["centred", "projected_correlation", "by_worlds", "ScoreMemo", "MLE"]
 
@@ -86,8 +85,8 @@ class ScoreMemo:
     """Values of one search's hypotheses, reused where a candidate repeats a position evaluated in the
     previous call or earlier in the same call: the refinement stencils of the top hypotheses overlap,
     and each hill-climb stencil shares 8-18 of its 27 points with the previous one. A value is that
-    of a full evaluation (each hypothesis is evaluated on its own): the fused Eq. (proj_mle) score
-    (n,H) on the device, the predictions a(theta) over the window (n,H,N) on the host.
+    of a full evaluation (each hypothesis is evaluated on its own), e.g. the predictions a(theta) over
+    the window (n,H,N) of the numpy search.
 
     evaluate(cand (n,H,3), todo (n,H) bool) -> (n,H,...) values (where todo)."""
 
@@ -151,6 +150,8 @@ class MLE:
         if self._on_device:
             self._a_coarse = self.forward.cache((W, Hc, N))
             self._grid = self.forward.vectors(self.coarse_grid)
+            self._device_search = DeviceSearch(self.forward, cfg, self.coarse_grid, self.coarse_spacing,
+                                               self.bounds, W)
         else:
             self._a_coarse = np.zeros((W, Hc, N), dtype=np.float32)
         self._count = np.zeros(W, dtype=np.int64)                    # samples added since reset
@@ -236,28 +237,23 @@ class MLE:
         mask = np.arange(cfg.window)[None, :] < filled[:, None]
         sel = slice(None) if idx.size == self.nworld else idx          # no copy when all worlds search
         Y, R, U = self._y[sel], self._r[sel], self._u[sel]
-        if self._on_device:
-            window = self.forward.upload_window(centred(Y, mask.astype(float)), mask, R, U)   # once per search
-            score = self.forward.cached_correlation(self._a_coarse, idx, window, cfg.eps_mle, cfg.nonnegative)
-        else:                                     # by blocks of worlds that stay in cache: same numbers
-            score = by_worlds(len(idx), self._a_coarse[0].size, lambda b: projected_correlation(
-                Y[b], self._a_coarse[idx[b]], cfg.eps_mle, mask[b], cfg.nonnegative))
+        if self._on_device:                       # the whole search on the device (mle_device.py)
+            window = self.forward.upload_window(centred(Y, mask.astype(float)), mask, R, U)
+            return self._device_search.run(self._a_coarse, idx, window)
+        # the host's search, by blocks of worlds that stay in cache (the same numbers)
+        score = by_worlds(len(idx), self._a_coarse[0].size, lambda b: projected_correlation(
+            Y[b], self._a_coarse[idx[b]], cfg.eps_mle, mask[b], cfg.nonnegative))
         k = min(cfg.refine_top, score.shape[1])
         top = np.argsort(-score, axis=1)[:, :k]
         centres = self.coarse_grid[top]                                    # (n,k,3)
-        best = centres[:, 0]
         spacing = self.coarse_spacing.copy()
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
-        if self._on_device:                       # fused kernel; each distinct position scored once
-            evaluate = ScoreMemo(lambda cand, todo: self.forward.correlation(window, cand, cfg.eps_mle,
-                                                                             cfg.nonnegative, todo))
-        else:                                     # each distinct position predicted once
-            predictions = ScoreMemo(lambda cand, todo: self._predict_where(R, U, cand, todo))
+        predictions = ScoreMemo(lambda cand, todo: self._predict_where(R, U, cand, todo))   # each position once
 
-            def evaluate(cand):
-                A = predictions(cand)
-                return by_worlds(len(idx), A[0].size, lambda b: projected_correlation(
-                    Y[b], A[b], cfg.eps_mle, mask[b], cfg.nonnegative))
+        def evaluate(cand):
+            A = predictions(cand)
+            return by_worlds(len(idx), A[0].size, lambda b: projected_correlation(
+                Y[b], A[b], cfg.eps_mle, mask[b], cfg.nonnegative))
         for _ in range(cfg.refine_levels):
             spacing = spacing / 2.0
             cand = np.clip(centres[:, :, None, :] + _STENCIL * spacing, lo, hi).reshape(len(idx), -1, 3)
