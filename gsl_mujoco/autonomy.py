@@ -29,6 +29,7 @@ from .config import (ConfigError, EMGRConfig, ForwardConfig, KLConfig, MLEConfig
 from .estimation.kl import window_mismatch
 from .estimation.mle import MLE
 from .estimation.particle_filter import ParticleFilter
+from .estimation.particle_filter_device import DeviceParticleFilter
 from .planning.emgr import EMGRPlanner, ObservabilityGramian
 from .planning.search import Phase0Search
 from .planning.supervisor import Supervisor
@@ -73,10 +74,12 @@ class Onboard:
         self.timer = timer or BlockTimer()
         W = self.nworld
         seeds = np.arange(W) if seeds is None else np.asarray(seeds, dtype=np.int64).reshape(W)
-        # with forward.backend "warp" the forward model runs on `device` (the plume's); the rest in numpy
+        # with forward.backend "warp" the forward model and the MLE's search run on `device` (the plume's)
         self.mle = MLE(cfg.mle, plume_cfg, W, sensor_cfg=cfg.sensor, forward_cfg=cfg.forward, device=device)
-        self.pf = ParticleFilter(cfg.pf, plume_cfg, W, seed=seeds, sensor_cfg=cfg.sensor, forward_cfg=cfg.forward,
-                                 device=device)
+        # with forward.backend "warp" the particle ensembles stay on the device too
+        filter_class = DeviceParticleFilter if cfg.forward.backend == "warp" else ParticleFilter
+        self.pf = filter_class(cfg.pf, plume_cfg, W, seed=seeds, sensor_cfg=cfg.sensor, forward_cfg=cfg.forward,
+                               device=device)
         self.forward = self.mle.forward
         self.gramian = ObservabilityGramian(cfg.emgr, W)
         self.planner = EMGRPlanner(cfg.emgr, plume_cfg.domain, cfg.flight_band)

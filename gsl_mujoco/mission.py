@@ -24,7 +24,7 @@ from .config import ConfigError, PlumeConfig, RewardConfig, TaskConfig, stage_co
 from .config._validate import check_int
 from .config.overrides import apply_overrides
 from .plume.world import PlumeWorld
-from .rewards import posterior_shift, step_reward
+from .rewards import step_reward
 from .scene import build_model, sample_episode, sample_spawn
 from .sensing import Sensor
 from .timing import BlockTimer
@@ -219,11 +219,7 @@ class Mission:
         moved = np.flatnonzero(live & (phase == 1)) if self.onboard.use_pf else np.array([], int)
         with t("reward_w1"):
             if moved.size:
-                pf = self.onboard.pf
-                particles_prev, weights_prev, order_prev = pf.before
-                delta_w1[moved] = posterior_shift(particles_prev, weights_prev, pf.particles, pf.weights,
-                                                  pf.axis_order, order_prev, worlds=moved,
-                                                  moved=pf.resampled[moved])
+                delta_w1[moved] = self.onboard.pf.posterior_shift(moved)
         u_s = u_safe - safety["u_blend"]
         reward, terms = step_reward(cfg, delta_w1, r_prev, r, theta, u_s, success, timeout, collision)
         reward = np.where(live, reward, 0.0)

@@ -46,6 +46,29 @@ def test_worlds_do_not_leak_into_each_other():
         Mission("stage1", nplume=2, seeds=[1, 2, 3], plume_cfg=FAST_PLUME)
 
 
+def test_with_the_warp_backend_the_estimators_run_on_the_device_and_worlds_stay_apart():
+    """forward.backend 'warp': the MLE's search and the particle filter (with the W1 reward) on the
+    plume's device; the drones track and earn W1 rewards, and a plume world's seed changes only its
+    own drones."""
+    actions = np.random.default_rng(3).uniform(-1, 1, size=(300, 4, 3))
+    runs = []
+    for seeds in ([10, 20], [10, 21]):
+        m = Mission("stage1", nplume=2, drones_per_plume=2, seeds=seeds, autoreset=False, plume_cfg=FAST_PLUME,
+                    autonomy_overrides={"forward.backend": "warp"})
+        assert type(m.onboard.pf).__name__ == "DeviceParticleFilter"
+        obs, w1 = [m.reset()], []
+        for a in actions:
+            o, reward, *_, info = m.step(a)
+            obs.append(o)
+            w1.append(info["reward_terms"]["w1"])
+            assert np.all(np.isfinite(o)) and np.all(np.isfinite(reward))
+        runs.append(np.array(obs))
+    print("tracking drones at the end:", int((info["phase"] == 1).sum()), "W1 rewards > 0:", int((np.array(w1) > 0).sum()))
+    assert (np.array(w1) > 0).sum() > 0
+    np.testing.assert_array_equal(runs[0][:, :2], runs[1][:, :2])
+    assert not np.allclose(runs[0][:, 2:], runs[1][:, 2:])
+
+
 def test_a_world_of_a_batched_mission_replays_alone_from_its_seed_sequence_child():
     """What bench rollout's batched-vs-separate comparison relies on: one-world Missions seeded
     with the children of SeedSequence(seed) step, under the same actions, exactly as the worlds of

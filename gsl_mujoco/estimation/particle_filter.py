@@ -15,9 +15,24 @@ import numpy as np
 from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, ParticleFilterConfig
+from ..rewards import posterior_shift
 from .forward import ForwardModel, check_bounds, source_bounds
 
-__all__ = ["ParticleFilter", "systematic_resample"]
+__all__ = ["ParticleFilter", "systematic_resample", "binned_entropy"]
+
+
+def binned_entropy(particles: np.ndarray, weights: np.ndarray, bounds: np.ndarray, bins) -> np.ndarray:
+    """Entropy (W,) [nats] of the posterior mass of particles (W,Np,3), weights (W,Np) binned on a
+    grid of `bins` cells over bounds (3,2): ln(cells) for the uniform prior, 0 when one cell holds all
+    mass. Unlike -sum w ln w (which restarts at ln N_p after every resampling) it tracks the
+    concentration of the posterior."""
+    W, nb = particles.shape[0], np.asarray(bins)
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    cell = np.clip(((particles - lo) / (hi - lo) * nb).astype(np.int64), 0, nb - 1)
+    flat = (cell[..., 0] * nb[1] + cell[..., 1]) * nb[2] + cell[..., 2]
+    flat = flat + np.arange(W)[:, None] * int(nb.prod())
+    mass = np.bincount(flat.ravel(), weights.ravel(), W * int(nb.prod())).reshape(W, -1)
+    return -np.sum(np.where(mass > 0, mass * np.log(np.where(mass > 0, mass, 1.0)), 0.0), axis=1)
 
 
 def systematic_resample(weights: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -95,17 +110,16 @@ class ParticleFilter:
 
     @property
     def spatial_entropy(self) -> np.ndarray:
-        """Entropy (W,) [nats] of the posterior mass binned on the entropy_bins grid over the bounds:
-        ln(cells) for the uniform prior, 0 when one cell holds all mass. Unlike -sum w ln w (which
-        restarts at ln N_p after every resampling) it tracks the concentration of the posterior."""
-        nb = np.asarray(self.cfg.entropy_bins)
-        lo, hi = self.bounds[:, 0], self.bounds[:, 1]
-        cell = np.clip(((self.particles - lo) / (hi - lo) * nb).astype(np.int64), 0, nb - 1)
-        flat = (cell[..., 0] * nb[1] + cell[..., 1]) * nb[2] + cell[..., 2]
-        flat = flat + np.arange(self.nworld)[:, None] * int(nb.prod())
-        mass = np.bincount(flat.ravel(), self.weights.ravel(), self.nworld * int(nb.prod()))
-        mass = mass.reshape(self.nworld, -1)
-        return -np.sum(np.where(mass > 0, mass * np.log(np.where(mass > 0, mass, 1.0)), 0.0), axis=1)
+        """binned_entropy of the ensembles (W,) [nats] on the entropy_bins grid over the bounds."""
+        return binned_entropy(self.particles, self.weights, self.bounds, self.cfg.entropy_bins)
+
+    def posterior_shift(self, worlds) -> np.ndarray:
+        """Delta W1 of Eq. (r_emd) (n,) of the worlds (n,) between their posterior before the latest
+        update and now (rewards.posterior_shift with the cached sorts)."""
+        worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
+        particles_prev, weights_prev, order_prev = self.before
+        return posterior_shift(particles_prev, weights_prev, self.particles, self.weights, self.axis_order,
+                               order_prev, worlds=worlds, moved=self.resampled[worlds])
 
     @property
     def axis_order(self) -> np.ndarray:

@@ -1,0 +1,211 @@
+"""The particle filter of Eq. (pf_update) with its ensembles on the forward model's device.
+
+ParticleFilter (particle_filter.py) keeps the ensembles in numpy; this one, selected by the forward
+model's "warp" backend, keeps them in torch tensors on the plume's device: the likelihood's forward
+model is the Warp kernel writing into them, the draws come from per-world Philox streams
+(gsl_mujoco.philox), and the W1 shift of Eq. (r_emd) is computed there too (posterior_shift), so
+the ensembles never cross to the host. The equations and the order of the steps are those of
+ParticleFilter, so for the same ensembles an update gives the same weights up to float64 round-off;
+the draws are not numpy's, so a run is not the numpy filter's run.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import warp as wp
+
+from ..config import ConfigError, PlumeConfig, SensorConfig
+from ..config._validate import check_int
+from ..config.estimation import ForwardConfig, ParticleFilterConfig
+from ..philox import Streams
+from . import forward_kernels as K
+from .forward import ForwardModel, check_bounds, source_bounds
+from .particle_filter import binned_entropy
+
+__all__ = ["DeviceParticleFilter", "systematic_resample_torch", "merged_w1"]
+
+
+def systematic_resample_torch(weights: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+    """Indices (n,Np) of systematic resampling of each row of weights (n,Np) with one offset in [0, 1)
+    per row (particle_filter.systematic_resample, one batched search)."""
+    n = weights.shape[1]
+    cum = torch.cumsum(weights, dim=1)
+    cum = cum / cum[:, -1:]
+    cum[:, -1] = 1.0                                                 # guard against round-off
+    u = (offsets[:, None] + torch.arange(n, dtype=weights.dtype, device=weights.device)[None, :]) / n
+    return torch.searchsorted(cum, u, right=True).clamp_(max=n - 1)
+
+
+def merged_w1(x_a: torch.Tensor, w_a: torch.Tensor, x_b: torch.Tensor, w_b: torch.Tensor) -> torch.Tensor:
+    """sum over the 3 coordinates of the 1-D W1 between the weighted clouds x_a (n,N,3), w_a (n,N) and
+    x_b (n,M,3), w_b (n,M) (weights normalised here) -> (n,): on the merged sorted support,
+    sum_i |F_a(z_i) - F_b(z_i)| (z_{i+1} - z_i) (rewards.wasserstein1_weighted); tied points have
+    no gap between them, so their order does not matter."""
+    x = torch.cat([x_a, x_b], dim=1)
+    signed = torch.cat([w_a / w_a.sum(dim=1, keepdim=True), -w_b / w_b.sum(dim=1, keepdim=True)], dim=1)
+    z, order = torch.sort(x, dim=1)
+    cdf = torch.cumsum(torch.gather(signed[:, :, None].expand_as(x), 1, order), dim=1)
+    return (cdf[:, :-1].abs() * (z[:, 1:] - z[:, :-1])).sum(dim=(1, 2))
+
+
+class DeviceParticleFilter:
+    """ParticleFilter's interface and equations over ensembles on `device` (module doc). Each world
+    draws from its own Philox stream (`seed`: one int, split per world, or one per world)."""
+
+    def __init__(self, cfg: ParticleFilterConfig, plume_cfg: PlumeConfig, nworld: int = 1, bounds=None,
+                 seed=0, sensor_cfg: SensorConfig | None = None,
+                 forward_cfg: ForwardConfig = ForwardConfig(backend="warp"), device: str = "cpu"):
+        check_int("nworld", nworld, 1)
+        if forward_cfg.backend != "warp":
+            raise ConfigError(f"DeviceParticleFilter needs forward.backend 'warp' (got {forward_cfg.backend!r})")
+        self.cfg, self.nworld = cfg, int(nworld)
+        self.sensor_cfg = sensor_cfg or SensorConfig()
+        self.bounds = check_bounds(source_bounds(plume_cfg) if bounds is None else bounds)
+        self.forward = ForwardModel(plume_cfg, forward_cfg, device)
+        self.streams = Streams(seed, self.nworld, self.forward.device)
+        self.dev = self.streams.torch_device
+        self._wp_stream = wp.stream_from_torch(self.dev) if self.dev.type == "cuda" else None
+        self._lo, self._hi = (torch.as_tensor(self.bounds[:, i], device=self.dev) for i in (0, 1))
+        W, n = self.nworld, cfg.particles
+        f64 = dict(dtype=torch.float64, device=self.dev)
+        self._particles, self._weights = torch.zeros((W, n, 3), **f64), torch.full((W, n), 1.0 / n, **f64)
+        self._particles_before, self._weights_before = torch.zeros((W, n, 3), **f64), torch.zeros((W, n), **f64)
+        self.resampled = np.zeros(W, dtype=bool)
+        self.reset()
+
+    # --- views on the host ---
+    @property
+    def particles(self) -> np.ndarray:
+        return self._particles.cpu().numpy()
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self._weights.cpu().numpy()
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """theta_PF = sum_i w_i theta_i (W,3) [m]."""
+        return torch.einsum("wn,wnc->wc", self._weights, self._particles).cpu().numpy()
+
+    @property
+    def entropy(self) -> np.ndarray:
+        """H = -sum_i w_i ln w_i (W,) [nats], 0 ln 0 = 0."""
+        w = self._weights
+        return (-torch.where(w > 0, w * torch.log(torch.where(w > 0, w, 1.0)), 0.0).sum(dim=1)).cpu().numpy()
+
+    @property
+    def spatial_entropy(self) -> np.ndarray:
+        """binned_entropy of the ensembles (W,) [nats] (on the host: for analysis, not the loop)."""
+        return binned_entropy(self.particles, self.weights, self.bounds, self.cfg.entropy_bins)
+
+    @property
+    def ess(self) -> np.ndarray:
+        """Effective sample size 1 / sum_i w_i^2 (W,)."""
+        return (1.0 / (self._weights ** 2).sum(dim=1)).cpu().numpy()
+
+    def posterior_shift(self, worlds) -> np.ndarray:
+        """Delta W1 of Eq. (r_emd) (n,) of the worlds (n,) between their posterior before the latest
+        update and now, computed on the device (merged_w1)."""
+        rows = torch.as_tensor(np.asarray(worlds, dtype=np.int64).reshape(-1), device=self.dev)
+        if rows.numel() == 0:
+            return np.zeros(0)
+        return merged_w1(self._particles[rows], self._weights[rows], self._particles_before[rows],
+                         self._weights_before[rows]).cpu().numpy()
+
+    # --- updates ---
+    def reset(self, worlds=None, seeds=None) -> None:
+        """Uniform prior over the bounds for the given worlds (all if None); seeds (W,) (full
+        length, optional) restart those worlds' random streams."""
+        idx = np.arange(self.nworld) if worlds is None else np.atleast_1d(np.asarray(worlds, dtype=np.int64))
+        if idx.size == 0:
+            return
+        if seeds is not None:
+            self.streams.reseed(idx, np.asarray(seeds, dtype=np.int64).reshape(-1)[idx])
+        n = self.cfg.particles
+        self._particles[idx] = self._uniform_in_bounds(idx, n)
+        self._weights[idx] = 1.0 / n
+        self.resampled[idx] = False
+
+    def _uniform_in_bounds(self, idx, m: int) -> torch.Tensor:
+        return self._lo + (self._hi - self._lo) * self.streams.uniform(idx, 3 * m).view(len(idx), m, 3)
+
+    def log_likelihood(self, y, r, wind, worlds) -> torch.Tensor:
+        """ln p(y | theta_i) (n,Np) of the worlds (n,), ParticleFilter.log_likelihood on the device."""
+        n, rows = len(worlds), torch.as_tensor(worlds, device=self.dev)
+        f32 = lambda a: torch.as_tensor(np.asarray(a, dtype=np.float32), device=self.dev).reshape(n, 1, 3)
+        hyp = self._particles[rows].to(torch.float32)
+        c = torch.empty((n, self.cfg.particles, 1), dtype=torch.float32, device=self.dev)
+        vec3 = lambda t: wp.from_torch(t.contiguous(), dtype=wp.vec3)
+        wp.launch(K.predict, dim=c.shape, inputs=[vec3(f32(r[worlds])), vec3(f32(wind[worlds])), vec3(hyp),
+                                                   self.forward.params],
+                  outputs=[wp.from_torch(c)], device=self.forward.device, stream=self._wp_stream)
+        c = c[:, :, 0].to(torch.float64)
+        s = self.sensor_cfg
+        var = (s.noise_std ** 2 + self.cfg.model_error_abs ** 2 + (self.cfg.model_error_rel * c) ** 2).clamp(min=1e-30)
+        res = (torch.as_tensor(y[worlds], device=self.dev)[:, None] - s.bias) - c
+        ll = -0.5 * res * res / var - 0.5 * torch.log(2.0 * math.pi * var)
+        return torch.where(torch.isnan(ll), -math.inf, ll)
+
+    def update(self, y, r, wind, mask=None, anchor=None) -> None:
+        """ParticleFilter.update: weigh by y (W,) at r (W,3) in wind (W,3) for the masked worlds, then
+        resample those whose ESS fell below ess_threshold * N_p (anchor (W,3): see ParticleFilter)."""
+        y, r, wind = (np.asarray(a, dtype=float) for a in (y, r, wind))
+        if y.shape != (self.nworld,) or r.shape != (self.nworld, 3) or wind.shape != (self.nworld, 3):
+            raise ConfigError(f"y {y.shape}, r {r.shape}, wind {wind.shape} must be ({self.nworld},), "
+                              f"({self.nworld}, 3), ({self.nworld}, 3)")
+        mask = np.ones(self.nworld, bool) if mask is None else np.asarray(mask, dtype=bool)
+        self.resampled = np.zeros(self.nworld, dtype=bool)
+        masked = torch.as_tensor(np.flatnonzero(mask), device=self.dev)
+        self._weights_before[masked] = self._weights[masked]
+        self._particles_before[masked] = self._particles[masked]
+        idx = np.flatnonzero(mask & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(wind), axis=1))
+        if idx.size == 0:
+            return
+        rows = torch.as_tensor(idx, device=self.dev)
+        logw = self.cfg.forgetting * torch.log(self._weights[rows]) + self.log_likelihood(y, r, wind, idx)
+        top = logw.max(dim=1, keepdim=True).values
+        ok = torch.isfinite(top)
+        w = torch.exp(logw - torch.where(ok, top, 0.0))                # log-sum-exp normalisation
+        w = torch.where(ok, w / torch.where(ok, w.sum(dim=1, keepdim=True), 1.0), self._weights[rows])
+        self._weights[rows] = w
+        low = ok[:, 0] & (1.0 / (w * w).sum(dim=1) < self.cfg.ess_threshold * self.cfg.particles)
+        low = idx[low.cpu().numpy()]
+        if low.size:
+            self._resample(low, None if anchor is None else np.asarray(anchor, dtype=float).reshape(-1, 3)[low])
+
+    def _resample(self, idx: np.ndarray, anchor=None) -> None:
+        """ParticleFilter._resample: systematic resampling with Gaussian jitter, clipped to the bounds,
+        then the defensive particles."""
+        rows, cfg = torch.as_tensor(idx, device=self.dev), self.cfg
+        w, p = self._weights[rows], self._particles[rows]
+        est = torch.einsum("wn,wnc->wc", w, p)
+        spread = torch.sqrt(torch.einsum("wn,wnc->wc", w, (p - est[:, None, :]) ** 2))
+        std = spread.mul(cfg.jitter_scale).clamp(min=cfg.jitter_min)
+        pick = systematic_resample_torch(w, self.streams.uniform(idx, 1)[:, 0])
+        new = torch.gather(p, 1, pick[:, :, None].expand_as(p))
+        new = new + self.streams.normal(idx, 3 * cfg.particles).view_as(new) * std[:, None, :]
+        self._particles[rows] = torch.maximum(torch.minimum(new, self._hi), self._lo)
+        self._redraw_defensive(idx, rows, anchor)
+        self.resampled[idx] = True
+
+    def _redraw_defensive(self, idx: np.ndarray, rows: torch.Tensor, anchor) -> None:
+        """ParticleFilter._redraw_defensive: the last n_anchor + n_prior particles around the anchor
+        (rows without a finite one: from the prior) and from the prior, holding prior_mass."""
+        cfg, n = self.cfg, self.cfg.particles
+        n_prior, n_anchor = int(round(cfg.prior_fraction * n)), int(round(cfg.anchor_fraction * n))
+        n_def = n_prior + n_anchor
+        self._weights[rows] = 1.0 / n
+        if n_def == 0 or n_def >= n:
+            return
+        fresh = self._uniform_in_bounds(idx, n_def)
+        if anchor is not None and n_anchor:
+            a = torch.as_tensor(anchor, device=self.dev)
+            near = a[:, None, :] + cfg.anchor_std * self.streams.normal(idx, 3 * n_anchor).view(len(idx), n_anchor, 3)
+            near = torch.maximum(torch.minimum(near, self._hi), self._lo)
+            finite = torch.isfinite(a).all(dim=1)[:, None, None]
+            fresh[:, :n_anchor] = torch.where(finite, near, fresh[:, :n_anchor])
+        self._particles[rows, n - n_def:] = fresh
+        self._weights[rows, :n - n_def] = (1.0 - cfg.prior_mass) / (n - n_def)
+        self._weights[rows, n - n_def:] = cfg.prior_mass / n_def

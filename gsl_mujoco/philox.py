@@ -1,0 +1,129 @@
+"""Counter-based random numbers for kernels: Philox4x32-10 (Salmon et al., "Parallel random numbers:
+as easy as 1, 2, 3", SC 2011; the generator of cuRAND, JAX and PyTorch's CUDA backend).
+
+A draw is a pure function of a 64-bit key and a 128-bit counter, so every world keeps its own stream
+(key: from the world's seed; counter: the world's draw count and the element's index) and a world's
+numbers never depend on which other worlds draw with it, on any device. Verified against the known
+answers of the Random123 distribution (tests/test_philox.py).
+"""
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+import torch
+
+from .warp_util import resolve_device
+
+__all__ = ["philox_words", "stream_keys", "Streams"]
+
+_M0, _M1 = wp.constant(wp.uint64(0xD2511F53)), wp.constant(wp.uint64(0xCD9E8D57))
+_W0, _W1 = wp.constant(wp.uint32(0x9E3779B9)), wp.constant(wp.uint32(0xBB67AE85))
+_MASK32 = wp.constant(wp.uint64(0xFFFFFFFF))
+_SHIFT = wp.constant(wp.uint64(32))
+
+
+@wp.func
+def philox(c: wp.vec4ui, k0: wp.uint32, k1: wp.uint32) -> wp.vec4ui:
+    """Philox4x32-10 of counter c under key (k0, k1): ten rounds, the key bumped by the Weyl
+    constants between them."""
+    for _ in range(10):
+        p0 = _M0 * wp.uint64(c[0])
+        p1 = _M1 * wp.uint64(c[2])
+        hi0, lo0 = wp.uint32(p0 >> _SHIFT), wp.uint32(p0 & _MASK32)
+        hi1, lo1 = wp.uint32(p1 >> _SHIFT), wp.uint32(p1 & _MASK32)
+        c = wp.vec4ui(hi1 ^ c[1] ^ k0, lo1, hi0 ^ c[3] ^ k1, lo0)
+        k0 = k0 + _W0
+        k1 = k1 + _W1
+    return c
+
+
+@wp.func
+def unit(hi: wp.uint32, lo: wp.uint32) -> wp.float64:
+    """A float64 in [0, 1) from 53 bits of two words."""
+    return (wp.float64(hi >> wp.uint32(5)) * wp.float64(67108864.0) + wp.float64(lo >> wp.uint32(6))) \
+        * wp.float64(1.0 / 9007199254740992.0)
+
+
+@wp.kernel
+def _words(counters: wp.array(dtype=wp.vec4ui), keys: wp.array(dtype=wp.vec2ui), out: wp.array(dtype=wp.vec4ui)):
+    i = wp.tid()
+    out[i] = philox(counters[i], keys[i][0], keys[i][1])
+
+
+@wp.kernel
+def _draw(keys: wp.array(dtype=wp.int64), calls: wp.array(dtype=wp.int64), normal: int,
+          out: wp.array2d(dtype=wp.float64)):
+    """out[w, j]: uniform in [0, 1) (normal = 0) or standard normal (Box-Muller), from counter
+    (j, call lo, call hi, 0) under world w's key (its low word k0, high word k1)."""
+    w, j = wp.tid()
+    call, key = wp.uint64(calls[w]), wp.uint64(keys[w])
+    c = philox(wp.vec4ui(wp.uint32(j), wp.uint32(call & _MASK32), wp.uint32(call >> _SHIFT), wp.uint32(0)),
+               wp.uint32(key & _MASK32), wp.uint32(key >> _SHIFT))
+    u = unit(c[0], c[1])
+    if normal != 0:
+        radius = wp.sqrt(wp.float64(-2.0) * wp.log(wp.float64(1.0) - u))      # 1 - u in (0, 1]
+        u = radius * wp.cos(wp.float64(2.0 * wp.pi) * unit(c[2], c[3]))
+    out[w, j] = u
+
+
+def philox_words(counters, keys) -> np.ndarray:
+    """Philox4x32-10 of counters (n, 4) under keys (n, 2), uint32 -> (n, 4) uint32 (on the CPU)."""
+    c = wp.array(np.asarray(counters, dtype=np.uint32), dtype=wp.vec4ui, device="cpu")
+    k = wp.array(np.asarray(keys, dtype=np.uint32), dtype=wp.vec2ui, device="cpu")
+    out = wp.empty(c.shape[0], dtype=wp.vec4ui, device="cpu")
+    wp.launch(_words, dim=c.shape[0], inputs=[c, k], outputs=[out], device="cpu")
+    return out.numpy()
+
+
+def stream_keys(seed, nworld: int) -> np.ndarray:
+    """Keys (nworld, 2) uint32 of the worlds' streams: one seed per world (each its own stream), or
+    one int split into nworld streams (numpy's SeedSequence.spawn)."""
+    seeds = np.asarray(seed, dtype=np.int64).reshape(-1)
+    if seeds.size == nworld:                         # checked first: one world's seed is its own stream's
+        sequences = [np.random.SeedSequence(int(s)) for s in seeds]
+    elif seeds.size == 1:
+        sequences = np.random.SeedSequence(int(seeds[0])).spawn(nworld)
+    else:
+        raise ValueError(f"seed has {seeds.size} entries; give one int or one per world ({nworld})")
+    return np.stack([q.generate_state(2, np.uint32) for q in sequences])
+
+
+class Streams:
+    """One Philox stream per world on `device`, drawn into torch tensors: `uniform(rows, m)` and
+    `normal(rows, m)` give (n, m) float64 for the worlds rows (n,), and advance those worlds' streams
+    only."""
+
+    def __init__(self, seed, nworld: int, device: str = "cpu"):
+        self.device = resolve_device(device)
+        self.torch_device = torch.device(self.device)
+        self.keys = torch.as_tensor(self._packed(stream_keys(seed, nworld)), device=self.torch_device)
+        self.calls = torch.zeros(nworld, dtype=torch.int64, device=self.torch_device)
+
+    def reseed(self, rows, seeds) -> None:
+        """Restart the streams of worlds rows (n,) from their seeds (n,) (one per world)."""
+        rows = torch.as_tensor(np.asarray(rows, dtype=np.int64), device=self.torch_device)
+        fresh = stream_keys(np.asarray(seeds, dtype=np.int64).reshape(-1), len(rows))
+        self.keys[rows] = torch.as_tensor(self._packed(fresh), device=self.torch_device)
+        self.calls[rows] = 0
+
+    @staticmethod
+    def _packed(keys: np.ndarray) -> np.ndarray:
+        """Keys (n, 2) uint32 as one int64 each, k0 in the low word."""
+        return (keys[:, 0].astype(np.uint64) | (keys[:, 1].astype(np.uint64) << np.uint64(32))).view(np.int64)
+
+    def uniform(self, rows, m: int) -> torch.Tensor:
+        return self._draw(rows, m, 0)
+
+    def normal(self, rows, m: int) -> torch.Tensor:
+        return self._draw(rows, m, 1)
+
+    def _draw(self, rows, m: int, normal: int) -> torch.Tensor:
+        rows = torch.as_tensor(rows, dtype=torch.int64, device=self.torch_device)
+        out = torch.empty((len(rows), m), dtype=torch.float64, device=self.torch_device)
+        if out.numel():
+            keys, calls = self.keys[rows].contiguous(), self.calls[rows].contiguous()
+            stream = wp.stream_from_torch(self.torch_device) if self.device != "cpu" else None
+            wp.launch(_draw, dim=out.shape, inputs=[wp.from_torch(keys), wp.from_torch(calls), int(normal)],
+                      outputs=[wp.from_torch(out)], device=self.device, stream=stream)
+            self.calls[rows] += 1
+        return out

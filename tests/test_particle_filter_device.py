@@ -1,0 +1,167 @@
+"""The particle filter on the forward model's device (particle_filter_device.py): the numpy filter's
+weights for the same ensembles, its recovery of a source, the W1 shift of Eq. (r_emd), resampling,
+defensive particles, and streams that are the worlds' own."""
+import numpy as np
+import pytest
+import torch
+
+from gsl_mujoco.config import ConfigError, ForwardConfig, ParticleFilterConfig, PlumeConfig, SensorConfig
+from gsl_mujoco.estimation.forward import ForwardModel
+from gsl_mujoco.estimation.particle_filter import ParticleFilter
+from gsl_mujoco.estimation.particle_filter_device import (DeviceParticleFilter, merged_w1,
+                                                          systematic_resample_torch)
+from gsl_mujoco.rewards import posterior_shift, wasserstein1_weighted
+from test_particle_filter import lawnmower
+
+PLUME, SENSOR, WARP = PlumeConfig(), SensorConfig(), ForwardConfig(backend="warp")
+SRC = np.array([[100.0, 60.0, 4.0], [180.0, 40.0, 9.0]])
+WIND = np.array([[1.5, 0.4, 0.0], [-1.0, 1.2, 0.0]])
+
+
+def measurements(noise=0.0, seed=0):
+    """(y, r) along a lawnmower downwind of SRC in WIND."""
+    rng, model = np.random.default_rng(seed), ForwardModel(PLUME)
+    for r in lawnmower(SRC, WIND):
+        yield model.at(r[:, None], WIND, SRC)[:, 0] + SENSOR.bias + noise * rng.normal(size=len(SRC)), r
+
+
+def test_updates_give_the_numpy_filters_weights_for_the_same_ensembles():
+    """Eq. (pf_update) on the device: the weights, estimate, entropy and ESS of the numpy filter (with
+    the same float32 forward kernel) to float64 round-off, through fading memory and a masked world."""
+    cfg = ParticleFilterConfig(particles=700, ess_threshold=0.0)          # no resampling: same ensembles
+    host = ParticleFilter(cfg, PLUME, 2, seed=3, forward_cfg=WARP)
+    dev = DeviceParticleFilter(cfg, PLUME, 2, seed=5)
+    dev._particles[:] = torch.as_tensor(host.particles)
+    for step, (y, r) in enumerate(measurements(SENSOR.noise_std)):
+        mask = np.array([True, step % 3 != 0])
+        host.update(y, r, WIND, mask)
+        dev.update(y, r, WIND, mask)
+    assert host.entropy.max() < np.log(700) - 1.0                        # the weights moved a lot
+    np.testing.assert_allclose(dev.weights, host.weights, rtol=1e-9, atol=1e-300)
+    np.testing.assert_allclose(dev.estimate, host.estimate, rtol=1e-12)
+    np.testing.assert_allclose(dev.entropy, host.entropy, rtol=1e-9)
+    np.testing.assert_allclose(dev.ess, host.ess, rtol=1e-9)
+
+
+def test_concentrates_on_the_true_source():
+    """Over six seeds (the outcome of one run depends on its draws, as with the numpy filter):
+    every posterior mean within 10 m, their median within 2 m."""
+    errors = []
+    for seed in range(6):
+        pf = DeviceParticleFilter(ParticleFilterConfig(particles=3000), PLUME, nworld=2, seed=seed)
+        err0, resampled = np.linalg.norm(pf.estimate - SRC, axis=1), 0
+        for y, r in measurements(SENSOR.noise_std):
+            pf.update(y, r, WIND)
+            resampled += pf.resampled
+        errors.append(np.linalg.norm(pf.estimate - SRC, axis=1))
+        assert np.all(errors[-1] < err0) and np.all(resampled > 0)
+        assert np.all(pf.spatial_entropy < np.log(32 * 16 * 4) - 4.0)
+        assert np.all(pf.particles >= pf.bounds[:, 0]) and np.all(pf.particles <= pf.bounds[:, 1])
+        np.testing.assert_allclose(pf.weights.sum(axis=1), 1.0)
+    print("device PF posterior-mean errors [m]:", np.round(errors, 2).tolist())
+    assert np.max(errors) < 10.0 and np.median(errors) < 2.0
+
+
+class NumpyDraws:
+    """Streams that hand out one numpy Generator's numbers in the order the numpy filter draws them
+    (one world)."""
+
+    def __init__(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def uniform(self, rows, m):
+        return torch.as_tensor(self.rng.random((len(rows), m)))
+
+    def normal(self, rows, m):
+        return torch.as_tensor(self.rng.standard_normal((len(rows), m)))
+
+
+def test_with_numpys_draws_a_resampling_gives_the_numpy_filters_particles():
+    """Systematic resampling, jitter, clipping and the defensive particles around an anchor: the
+    numpy filter's ensemble when both use the same random numbers."""
+    cfg = ParticleFilterConfig(particles=500, ess_threshold=1.0)          # resample at every update
+    host = ParticleFilter(cfg, PLUME, 1, seed=11, forward_cfg=WARP)
+    dev = DeviceParticleFilter(cfg, PLUME, 1)
+    dev._particles[:] = torch.as_tensor(host.particles)
+    dev.streams = NumpyDraws(11)
+    host.rngs = [NumpyDraws(11).rng]
+    anchor = np.array([[110.0, 62.0, 5.0]])
+    for step, (y, r) in zip(range(12), measurements(SENSOR.noise_std)):
+        host.update(y[:1], r[:1], WIND[:1], anchor=anchor)
+        dev.update(y[:1], r[:1], WIND[:1], anchor=anchor)
+        assert host.resampled[0] and dev.resampled[0]
+        np.testing.assert_allclose(dev.particles, host.particles, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(dev.weights, host.weights, rtol=1e-12)
+
+
+def test_posterior_shift_is_the_w1_of_the_host_reward():
+    """Delta W1 on the device equals rewards.posterior_shift of the same clouds, across resamplings
+    (moved particles) and plain updates (the same support)."""
+    pf = DeviceParticleFilter(ParticleFilterConfig(particles=400), PLUME, nworld=2, seed=2)
+    kinds = set()
+    for y, r in measurements(SENSOR.noise_std):
+        pf.update(y, r, WIND)
+        got = pf.posterior_shift([0, 1])
+        before = pf._particles_before.cpu().numpy(), pf._weights_before.cpu().numpy()
+        want = posterior_shift(*before, pf.particles, pf.weights, moved=pf.resampled)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+        kinds |= set(pf.resampled.tolist())
+    assert kinds == {True, False}
+
+
+def test_merged_w1_of_unequal_clouds():
+    rng = np.random.default_rng(0)
+    xa, xb = rng.normal(size=(3, 50, 3)), rng.normal(2.0, 1.0, size=(3, 70, 3))
+    wa, wb = rng.random((3, 50)), rng.random((3, 70))
+    want = sum(wasserstein1_weighted(xa[..., d], wa, xb[..., d], wb) for d in range(3))
+    got = merged_w1(*(torch.as_tensor(a) for a in (xa, wa, xb, wb))).numpy()
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+def test_systematic_resampling_counts():
+    rng = np.random.default_rng(1)
+    w = torch.as_tensor(rng.random((3, 1000)))
+    w /= w.sum(dim=1, keepdim=True)
+    idx = systematic_resample_torch(w, torch.as_tensor(rng.random(3))).numpy()
+    counts = np.stack([np.bincount(i, minlength=1000) for i in idx])
+    assert np.all(np.abs(counts - 1000 * w.numpy()) < 1.0 + 1e-9)       # each count is floor or ceil of N w
+    one = torch.tensor([[0.0, 0.0, 1.0, 0.0]])
+    np.testing.assert_array_equal(systematic_resample_torch(one, torch.tensor([0.7])).numpy(), [[2, 2, 2, 2]])
+
+
+def test_defensive_particles_around_the_anchor_with_little_mass():
+    cfg = ParticleFilterConfig(particles=1000, prior_fraction=0.05, anchor_fraction=0.1, anchor_std=2.0)
+    pf = DeviceParticleFilter(cfg, PLUME, nworld=2, seed=9)
+    anchor = np.array([[120.0, 70.0, 6.0], [np.nan, np.nan, np.nan]])
+    pf._resample(np.array([0, 1]), anchor)
+    near = np.linalg.norm(pf.particles - anchor[0], axis=2) < 4 * 2.0 * np.sqrt(3)
+    assert near[0, 850:950].all() and near[1, 850:950].mean() < 0.05
+    assert pf.weights[:, 850:].sum(axis=1) == pytest.approx([cfg.prior_mass] * 2)
+    assert pf.weights.sum(axis=1) == pytest.approx([1.0, 1.0])
+
+
+def test_a_world_runs_the_same_whatever_the_others_do():
+    """A world's ensemble depends on its own seed and data only: not on the other worlds' seeds, nor
+    on which worlds update with it; the same seeds give the same bits; re-seeding restarts a world."""
+    cfg = ParticleFilterConfig(particles=300)
+    runs = []
+    for seeds, masks in (([4, 5], None), ([4, 6], None), ([4, 5], [True, False])):
+        pf = DeviceParticleFilter(cfg, PLUME, 2, seed=seeds)
+        for y, r in measurements(SENSOR.noise_std):
+            pf.update(y, r, WIND, None if masks is None else np.array(masks))
+        runs.append(pf.particles)
+    again = DeviceParticleFilter(cfg, PLUME, 2, seed=[4, 5])
+    for y, r in measurements(SENSOR.noise_std):
+        again.update(y, r, WIND)
+    np.testing.assert_array_equal(again.particles, runs[0])
+    np.testing.assert_array_equal(runs[1][0], runs[0][0])
+    np.testing.assert_array_equal(runs[2][0], runs[0][0])
+    assert not np.array_equal(runs[1][1], runs[0][1])
+    start = DeviceParticleFilter(cfg, PLUME, 2, seed=[4, 5]).particles
+    again.reset([1], seeds=[0, 5])
+    np.testing.assert_array_equal(again.particles[1], start[1])
+
+
+def test_needs_the_warp_backend():
+    with pytest.raises(ConfigError, match="forward.backend 'warp'"):
+        DeviceParticleFilter(ParticleFilterConfig(), PLUME, forward_cfg=ForwardConfig())

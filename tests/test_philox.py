@@ -1,0 +1,46 @@
+"""Philox4x32-10 (gsl_mujoco/philox.py): the known answers of the Random123 distribution, the
+distributions drawn from it, and streams that are the worlds' own."""
+import numpy as np
+import pytest
+
+from gsl_mujoco.philox import Streams, philox_words
+
+# Random123's kat_vectors for philox4x32 with 10 rounds: counter, key -> output
+KNOWN = [
+    ((0, 0, 0, 0), (0, 0), (0x6627E8D5, 0xE169C58D, 0xBC57AC4C, 0x9B00DBD8)),
+    ((0xFFFFFFFF,) * 4, (0xFFFFFFFF,) * 2, (0x408F276D, 0x41C83B0E, 0xA20BC7C6, 0x6D5451FD)),
+    ((0x243F6A88, 0x85A308D3, 0x13198A2E, 0x03707344), (0xA4093822, 0x299F31D0),
+     (0xD16CFE09, 0x94FDCCEB, 0x5001E420, 0x24126EA1)),
+]
+
+
+def test_known_answers():
+    got = philox_words([c for c, _, _ in KNOWN], [k for _, k, _ in KNOWN])
+    np.testing.assert_array_equal(got, np.array([o for _, _, o in KNOWN], dtype=np.uint32))
+
+
+def test_uniform_and_normal_moments():
+    s = Streams(7, 2)
+    u = s.uniform([0, 1], 200_000).numpy()
+    z = s.normal([0, 1], 200_000).numpy()
+    assert u.min() >= 0.0 and u.max() < 1.0
+    np.testing.assert_allclose(u.mean(axis=1), 0.5, atol=3e-3)            # sd of the mean 6.5e-4
+    np.testing.assert_allclose(u.var(axis=1), 1 / 12, atol=2e-3)
+    np.testing.assert_allclose(z.mean(axis=1), 0.0, atol=1e-2)            # sd 2.2e-3
+    np.testing.assert_allclose(z.std(axis=1), 1.0, atol=1e-2)
+    assert abs(np.corrcoef(u[0], u[1])[0, 1]) < 1e-2                       # two worlds' streams
+    assert abs(np.corrcoef(u[0, :-1], u[0, 1:])[0, 1]) < 1e-2              # neighbours in one draw
+
+
+def test_a_world_draws_the_same_whatever_the_others_do():
+    """A world's numbers depend on its seed and its own draws only; reseeding restarts it."""
+    a, b = Streams([3, 4, 5], 3), Streams([3, 9, 5], 3)
+    first = a.uniform([0, 1, 2], 5).numpy()
+    np.testing.assert_array_equal(b.uniform([2, 0], 5).numpy(), first[[2, 0]])
+    assert not np.any(b.uniform([1], 5).numpy() == first[1])
+    second = a.uniform([2], 5).numpy()                      # a new draw: new numbers
+    assert not np.any(second == first[2])
+    a.reseed([2], [5])
+    np.testing.assert_array_equal(a.uniform([2], 5).numpy(), first[[2]])
+    with pytest.raises(ValueError, match="seed has 2 entries"):
+        Streams([1, 2], 3)
