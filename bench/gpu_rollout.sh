@@ -15,7 +15,7 @@ step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; 
 ROLL=(bench rollout --device cuda --drones-per-plume 1 --workers '')
 step warp 300 $G "${ROLL[@]}" --forward-backend warp --nworld "${ROLLOUT_WORLDS:-16,128,512}" --steps 20 --warmup 200 --compare 16 \
   --json "$OUT/rollout_warp.json"
-step tests 120 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py
+step tests 180 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py tests/test_estimators_devices.py
 step sor_chunks 180 $G bench plume --device cuda --graph-worlds "${CHUNK_WORLDS:-128,1024}" \
   --sor-chunks "${SOR_CHUNKS:-8,16,32,48}" --repeats 3 --json "$OUT/plume_sor_chunks.json"
 step plume 180 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512,1024,4096,8192}" \
