@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 
 from .config import (ConfigError, EMGRConfig, ForwardConfig, KLConfig, MLEConfig, ParticleFilterConfig,
                      PlumeConfig, RCBFConfig, SearchConfig, SensorConfig, StateConfig, SupervisorConfig)
@@ -31,6 +32,7 @@ from .estimation.mle import MLE
 from .estimation.particle_filter import ParticleFilter
 from .estimation.particle_filter_device import DeviceParticleFilter
 from .planning.emgr import EMGRPlanner, ObservabilityGramian
+from .planning.emgr_device import DeviceEMGRPlanner
 from .planning.search import Phase0Search
 from .planning.supervisor import Supervisor
 from .safety.rcbf import RCBF
@@ -74,15 +76,17 @@ class Onboard:
         self.timer = timer or BlockTimer()
         W = self.nworld
         seeds = np.arange(W) if seeds is None else np.asarray(seeds, dtype=np.int64).reshape(W)
-        # with forward.backend "warp" the forward model and the MLE's search run on `device` (the plume's)
+        # with forward.backend "warp" the forward model, the MLE's search, the particle ensembles and
+        # the planner's work run on `device` (the plume's); the rest in numpy
+        self.on_device = cfg.forward.backend == "warp"
         self.mle = MLE(cfg.mle, plume_cfg, W, sensor_cfg=cfg.sensor, forward_cfg=cfg.forward, device=device)
-        # with forward.backend "warp" the particle ensembles stay on the device too
-        filter_class = DeviceParticleFilter if cfg.forward.backend == "warp" else ParticleFilter
+        filter_class = DeviceParticleFilter if self.on_device else ParticleFilter
         self.pf = filter_class(cfg.pf, plume_cfg, W, seed=seeds, sensor_cfg=cfg.sensor, forward_cfg=cfg.forward,
                                device=device)
         self.forward = self.mle.forward
         self.gramian = ObservabilityGramian(cfg.emgr, W)
-        self.planner = EMGRPlanner(cfg.emgr, plume_cfg.domain, cfg.flight_band)
+        self.planner = (DeviceEMGRPlanner(cfg.emgr, plume_cfg.domain, cfg.flight_band, self.forward.device)
+                        if self.on_device else EMGRPlanner(cfg.emgr, plume_cfg.domain, cfg.flight_band))
         self.search = Phase0Search(cfg.search, W, plume_cfg.domain, cfg.flight_band)
         self.supervisor = Supervisor(cfg.supervisor, W)
         self.rcbf = RCBF(cfg.rcbf, W)
@@ -169,8 +173,12 @@ class Onboard:
             else:
                 self.theta_hat, self.w_fuse = theta_mle, np.zeros(self.nworld)
 
-        def conc_fn(rows):
-            """C(r; theta) of the worlds rows, each with its filtered wind."""
+        def conc_fn(rows, on_device=False):
+            """C(r; theta) of the worlds rows, each with its filtered wind (over torch tensors on the
+            forward model's device if on_device)."""
+            if on_device:
+                wind = torch.as_tensor(u_f[rows], device=self.planner.device)
+                return lambda points, thetas: self.forward.predict_on_device(points, wind, thetas)
             return lambda points, thetas: self.forward.predict(points, u_f[rows], thetas)
 
         with t("gramian_planner"):       # for the tracking worlds only (Algorithm 1's Phase 1)
@@ -178,8 +186,8 @@ class Onboard:
             self.gramian.update(conc_fn(learn), r[learn], self.theta_hat[learn], worlds=learn)
             self.v_emgr = np.zeros((self.nworld, 3))
             if plan.size:
-                self.v_emgr[plan] = self.planner.velocity(conc_fn(plan), r[plan], self.theta_hat[plan],
-                                                          self.gramian.W[plan])
+                self.v_emgr[plan] = self.planner.velocity(conc_fn(plan, self.on_device), r[plan],
+                                                          self.theta_hat[plan], self.gramian.W[plan])
         with t("search"):
             self.v_search = self.search.velocity(r, wind)
         if self.use_rl:

@@ -215,3 +215,34 @@ def test_planner_on_the_forward_model_reaches_a_correctly_estimated_source():
     assert np.all(closest < 5.0)
     assert np.all(np.linalg.eigvalsh(gram.W)[:, 0] > -1e-12 * np.trace(gram.W, axis1=1, axis2=2))  # PSD
     assert np.all(gram.cumulative_max_singular >= np.linalg.eigvalsh(gram.W)[:, -1])        # Wc >= W
+
+
+def test_the_device_planner_gives_the_host_planners_velocities():
+    """DeviceEMGRPlanner (torch, forward.backend 'warp') = EMGRPlanner over the same float32 forward
+    kernel, with and without a Gramian, including drones far from any plume (the fallback)."""
+    import torch
+
+    from gsl_mujoco.config import ForwardConfig, PlumeConfig
+    from gsl_mujoco.estimation.forward import ForwardModel
+    from gsl_mujoco.planning.emgr_device import DeviceEMGRPlanner
+
+    rng = np.random.default_rng(6)
+    model, cfg = ForwardModel(PlumeConfig(), ForwardConfig(backend="warp")), EMGRConfig()
+    n = 40
+    theta = np.stack([rng.uniform(40, 200, n), rng.uniform(20, 100, n), rng.uniform(0, 10, n)], 1)
+    wind = np.stack([rng.uniform(0.5, 2.5, n), rng.uniform(-1, 1, n), np.zeros(n)], 1)
+    r = theta + np.stack([rng.uniform(-10, 60, n), rng.uniform(-20, 20, n), rng.uniform(4, 15, n)], 1)
+    r[:5] = theta[:5] - 30.0 * wind[:5] / np.linalg.norm(wind[:5], axis=1, keepdims=True)   # upwind: fallback
+    r[:5, 2] = 50.0
+    r = np.clip(r, (0, 0, 4), (256, 128, 60))
+    g = rng.normal(size=(n, 3, 3)) * 1e-9
+    g = g @ np.transpose(g, (0, 2, 1))
+    host = EMGRPlanner(cfg, (256, 128, 128), (4, 60))
+    device = DeviceEMGRPlanner(cfg, (256, 128, 128), (4, 60), "cpu")
+    wind_t = torch.as_tensor(wind)
+    for gram in (None, g):
+        want = host.velocity(lambda p, t: model.predict(p, wind, t), r, theta, gram)
+        got = device.velocity(lambda p, t: model.predict_on_device(p, wind_t, t), r, theta, gram)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(device.choice.numpy(), host.choice)
+        assert host.fallback[:5].all() and not host.fallback.all()

@@ -150,6 +150,25 @@ class ForwardModel:
             out[w, h] = self._pairs([x[w] for x in r_axes], [x[w] for x in u_axes], th[w, h])
         return out
 
+    def predict_on_device(self, points, wind, hypotheses):
+        """predict() over torch tensors on the model's device, without a transfer: points (W,N,3),
+        wind (W,3) or (W,N,3), hypotheses (W,H,3), any float dtype -> C (W,H,N) float64 tensor. The
+        kernel runs on torch's current stream, in order with the torch work around it. Needs the
+        "warp" backend."""
+        import torch
+        if self.cfg.backend != "warp":
+            raise ConfigError(f"ForwardModel.predict_on_device needs backend 'warp' (got {self.cfg.backend!r})")
+        r, th = points.to(torch.float32), hypotheses.to(torch.float32)
+        u = wind.to(torch.float32)
+        if u.dim() == 2:
+            u = u[:, None, :].expand_as(r)
+        out = torch.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=torch.float32, device=r.device)
+        vec3 = lambda t: wp.from_torch(t.contiguous(), dtype=wp.vec3)
+        stream = wp.stream_from_torch(r.device) if r.device.type == "cuda" else None
+        wp.launch(K.predict, dim=out.shape, inputs=[vec3(r), vec3(u), vec3(th), self.params],
+                  outputs=[wp.from_torch(out)], device=self.device, stream=stream)
+        return out.to(torch.float64)
+
     def at(self, points, wind, theta) -> np.ndarray:
         """points (W,P,3), wind (W,3), theta (W,3) -> C (W,P) [kg/m^3] for one hypothesis per world."""
         th = np.asarray(theta, dtype=float)

@@ -2,7 +2,7 @@
 
 ParticleFilter (particle_filter.py) keeps the ensembles in numpy; this one, selected by the forward
 model's "warp" backend, keeps them in torch tensors on the plume's device: the likelihood's forward
-model is the Warp kernel writing into them, the draws come from per-world Philox streams
+model is the Warp kernel writing into them (ForwardModel.predict_on_device), the draws come from per-world Philox streams
 (gsl_mujoco.philox), and the W1 shift of Eq. (r_emd) is computed there too (posterior_shift), so
 the ensembles never cross to the host. The equations and the order of the steps are those of
 ParticleFilter, so for the same ensembles an update gives the same weights up to float64 round-off;
@@ -14,13 +14,11 @@ import math
 
 import numpy as np
 import torch
-import warp as wp
 
 from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, ParticleFilterConfig
 from ..philox import Streams
-from . import forward_kernels as K
 from .forward import ForwardModel, check_bounds, source_bounds
 from .particle_filter import binned_entropy
 
@@ -66,7 +64,6 @@ class DeviceParticleFilter:
         self.forward = ForwardModel(plume_cfg, forward_cfg, device)
         self.streams = Streams(seed, self.nworld, self.forward.device)
         self.dev = self.streams.torch_device
-        self._wp_stream = wp.stream_from_torch(self.dev) if self.dev.type == "cuda" else None
         self._lo, self._hi = (torch.as_tensor(self.bounds[:, i], device=self.dev) for i in (0, 1))
         W, n = self.nworld, cfg.particles
         f64 = dict(dtype=torch.float64, device=self.dev)
@@ -133,15 +130,9 @@ class DeviceParticleFilter:
 
     def log_likelihood(self, y, r, wind, worlds) -> torch.Tensor:
         """ln p(y | theta_i) (n,Np) of the worlds (n,), ParticleFilter.log_likelihood on the device."""
-        n, rows = len(worlds), torch.as_tensor(worlds, device=self.dev)
-        f32 = lambda a: torch.as_tensor(np.asarray(a, dtype=np.float32), device=self.dev).reshape(n, 1, 3)
-        hyp = self._particles[rows].to(torch.float32)
-        c = torch.empty((n, self.cfg.particles, 1), dtype=torch.float32, device=self.dev)
-        vec3 = lambda t: wp.from_torch(t.contiguous(), dtype=wp.vec3)
-        wp.launch(K.predict, dim=c.shape, inputs=[vec3(f32(r[worlds])), vec3(f32(wind[worlds])), vec3(hyp),
-                                                   self.forward.params],
-                  outputs=[wp.from_torch(c)], device=self.forward.device, stream=self._wp_stream)
-        c = c[:, :, 0].to(torch.float64)
+        on_device = lambda a: torch.as_tensor(a[worlds], device=self.dev)
+        c = self.forward.predict_on_device(on_device(r)[:, None, :], on_device(wind),
+                                           self._particles[torch.as_tensor(worlds, device=self.dev)])[:, :, 0]
         s = self.sensor_cfg
         var = (s.noise_std ** 2 + self.cfg.model_error_abs ** 2 + (self.cfg.model_error_rel * c) ** 2).clamp(min=1e-30)
         res = (torch.as_tensor(y[worlds], device=self.dev)[:, None] - s.bias) - c
