@@ -64,3 +64,18 @@ def test_reset_one_world_forgets_its_history():
     np.testing.assert_allclose(out, [[5.0, 0, 0], [2.0, 0, 0]])
     with pytest.raises(ConfigError):
         f.update(np.zeros((3, 3)))
+
+
+def test_the_device_filter_gives_the_host_filters_winds():
+    """DeviceFractionalWindFilter (torch) = FractionalWindFilter through the warm-up, the full ring
+    and a reset of one world, to float64 round-off."""
+    from gsl_mujoco.estimation.fractional import DeviceFractionalWindFilter
+
+    rng = np.random.default_rng(2)
+    host, device = FractionalWindFilter(-0.4, 30, 3), DeviceFractionalWindFilter(-0.4, 30, 3, "cpu")
+    for k in range(80):
+        if k == 50:
+            host.reset([1])
+            device.reset([1])
+        wind = rng.normal(size=(3, 3))
+        np.testing.assert_allclose(device.update(wind), host.update(wind), rtol=1e-12, atol=1e-14)

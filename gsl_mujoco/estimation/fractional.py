@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from ..config import ConfigError
 from ..config._validate import check_int, check_range
 
-__all__ = ["gl_weights", "FractionalWindFilter"]
+__all__ = ["gl_weights", "FractionalWindFilter", "DeviceFractionalWindFilter"]
 
 
 def _check_alpha(alpha) -> float:
@@ -65,4 +66,34 @@ class FractionalWindFilter:
         w /= w.sum(axis=1, keepdims=True)
         hist = np.take_along_axis(self._hist, lag[:, :, None], axis=1)         # newest first
         self.filtered = np.einsum("wj,wjc->wc", w, hist)
+        return self.filtered.copy()
+
+
+class DeviceFractionalWindFilter(FractionalWindFilter):
+    """FractionalWindFilter with the wind histories on a torch device (the forward model's, with its
+    "warp" backend): each update hands over the new winds (W,3) and takes back the filtered ones; the
+    same sums, up to float64 round-off of their order."""
+
+    def __init__(self, alpha: float, length: int, nworld: int = 1, device: str = "cpu"):
+        super().__init__(alpha, length, nworld)
+        self.device = torch.device(device)
+        self._hist = torch.zeros((self.nworld, self.length, 3), dtype=torch.float64, device=self.device)
+        self._raw_t = torch.as_tensor(self._raw, device=self.device)
+        self._lags = torch.arange(self.length, device=self.device)
+        self._rows = torch.arange(self.nworld, device=self.device)
+
+    def update(self, wind) -> np.ndarray:
+        """FractionalWindFilter.update on the device."""
+        u = np.asarray(wind, dtype=float)
+        if u.shape != (self.nworld, 3):
+            raise ConfigError(f"wind has shape {u.shape}; expected ({self.nworld}, 3)")
+        slot = torch.as_tensor(self._count % self.length, device=self.device)
+        self._hist[self._rows, slot] = torch.as_tensor(u, device=self.device)
+        self._count += 1
+        n = torch.as_tensor(np.minimum(self._count, self.length), device=self.device)
+        lag = (slot[:, None] - self._lags[None, :]) % self.length                       # slot of lag j
+        w = torch.where(self._lags[None, :] < n[:, None], self._raw_t[None, :], 0.0)
+        w = w / w.sum(dim=1, keepdim=True)
+        hist = torch.gather(self._hist, 1, lag[:, :, None].expand(-1, -1, 3))           # newest first
+        self.filtered = torch.einsum("wj,wjc->wc", w, hist).cpu().numpy()
         return self.filtered.copy()

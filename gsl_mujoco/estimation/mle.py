@@ -20,7 +20,7 @@ from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, MLEConfig
 from . import forward as forward_model
 from .forward import ForwardModel, check_bounds, source_bounds, world_blocks
-from .fractional import FractionalWindFilter
+from .fractional import DeviceFractionalWindFilter, FractionalWindFilter
 from .mle_device import DeviceSearch
 
 __all__ = ["centred", "projected_correlation", "by_worlds", "ScoreMemo", "MLE"]
@@ -134,7 +134,9 @@ class MLE:
         self.sensor_cfg = sensor_cfg or SensorConfig()
         self.bounds = check_bounds(source_bounds(plume_cfg) if bounds is None else bounds)
         self.forward = ForwardModel(plume_cfg, forward_cfg, device)
-        self.wind_filter = FractionalWindFilter(cfg.alpha, cfg.wind_history, self.nworld)
+        self._on_device = self.forward.cfg.backend == "warp"
+        self.wind_filter = (DeviceFractionalWindFilter(cfg.alpha, cfg.wind_history, self.nworld, self.forward.device)
+                            if self._on_device else FractionalWindFilter(cfg.alpha, cfg.wind_history, self.nworld))
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
         self.coarse_spacing = (hi - lo) / np.asarray(cfg.coarse, dtype=float)
         axes = [lo[i] + (np.arange(n) + 0.5) * self.coarse_spacing[i] for i, n in enumerate(cfg.coarse)]
@@ -146,7 +148,6 @@ class MLE:
         self._u = np.zeros((W, N, 3))
         # the coarse grid's predictions, cached per window slot: on the forward model's device with
         # the "warp" backend (never read where a slot is empty, so resets leave it as it is)
-        self._on_device = self.forward.cfg.backend == "warp"
         if self._on_device:
             self._a_coarse = self.forward.cache((W, Hc, N))
             self._grid = self.forward.vectors(self.coarse_grid)
