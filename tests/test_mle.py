@@ -94,7 +94,7 @@ def test_device_cache_of_predictions_scores_like_the_host_cache():
     mask = np.arange(N)[None, :] < np.array([[N], [N - 5], [N]])
     rows = np.array([0, 2])
     window = model.upload_window(centred(Y[rows], mask[rows].astype(float)), mask[rows], pts[rows], wind[rows])
-    got = model.cached_correlation(cache, rows, window, 1e-9, True)
+    got = model.cached_correlation(cache, rows, window, 1e-9, True).numpy()
     want = projected_correlation(Y[rows], ForwardModel(PLUME).predict(pts[rows], wind[rows],
                                                                       np.broadcast_to(grid, (2,) + grid.shape)),
                                  1e-9, mask[rows], True)

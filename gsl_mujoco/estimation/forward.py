@@ -35,9 +35,11 @@ cost 3-10x more for little gain near the source, so the single closed form is us
 """
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
+import torch
 import warp as wp
 
 from ..config import ConfigError, PlumeConfig
@@ -129,6 +131,13 @@ class ForwardModel:
                             ("a_b", self.a_b), ("c_b", self.c_b), ("max_age", self.max_age),
                             ("min_speed", float(cfg.min_wind_speed))):
             setattr(self.params, name, value)
+        # on a GPU every estimator kernel, allocation and copy goes to torch's stream, in order with the
+        # torch work of the device estimators (particle filter, planner) and apart from the plume's
+        self._stream = wp.stream_from_torch(torch.device(self.device)) if self.device != "cpu" else None
+
+    def scope(self):
+        """A context in which Warp works on the estimators' stream (torch's; nothing on the CPU)."""
+        return wp.ScopedStream(self._stream, sync_enter=False) if self._stream else contextlib.nullcontext()
 
     # --- public API ---
     def predict(self, points, wind, hypotheses) -> np.ndarray:
@@ -139,9 +148,10 @@ class ForwardModel:
             packed = self._vec3(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]))
             views = [packed[:n].reshape(r.shape[:2]), packed[n:2 * n].reshape(r.shape[:2]),
                      packed[2 * n:].reshape(th.shape[:2])]
-            out = wp.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=float, device=self.device)
-            wp.launch(K.predict, dim=out.shape, inputs=views + [self.params], outputs=[out], device=self.device)
-            return out.numpy().astype(np.float64)
+            with self.scope():
+                out = wp.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=float, device=self.device)
+                wp.launch(K.predict, dim=out.shape, inputs=views + [self.params], outputs=[out], device=self.device)
+                return out.numpy().astype(np.float64)
         u = self._floor_speed(np.asarray(u)[:, None])                 # (W,1,N,3)
         axes = lambda x: [np.ascontiguousarray(x[..., i]) for i in range(3)]   # (W,1,N) each, unit stride
         r_axes, u_axes = axes(r[:, None]), axes(u)
@@ -153,9 +163,8 @@ class ForwardModel:
     def predict_on_device(self, points, wind, hypotheses):
         """predict() over torch tensors on the model's device, without a transfer: points (W,N,3),
         wind (W,3) or (W,N,3), hypotheses (W,H,3), any float dtype -> C (W,H,N) float64 tensor. The
-        kernel runs on torch's current stream, in order with the torch work around it. Needs the
-        "warp" backend."""
-        import torch
+        kernel runs on torch's stream, in order with the torch work around it. Needs the "warp"
+        backend."""
         if self.cfg.backend != "warp":
             raise ConfigError(f"ForwardModel.predict_on_device needs backend 'warp' (got {self.cfg.backend!r})")
         r, th = points.to(torch.float32), hypotheses.to(torch.float32)
@@ -164,9 +173,9 @@ class ForwardModel:
             u = u[:, None, :].expand_as(r)
         out = torch.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=torch.float32, device=r.device)
         vec3 = lambda t: wp.from_torch(t.contiguous(), dtype=wp.vec3)
-        stream = wp.stream_from_torch(r.device) if r.device.type == "cuda" else None
-        wp.launch(K.predict, dim=out.shape, inputs=[vec3(r), vec3(u), vec3(th), self.params],
-                  outputs=[wp.from_torch(out)], device=self.device, stream=stream)
+        with self.scope():
+            wp.launch(K.predict, dim=out.shape, inputs=[vec3(r), vec3(u), vec3(th), self.params],
+                      outputs=[wp.from_torch(out)], device=self.device)
         return out.to(torch.float64)
 
     def at(self, points, wind, theta) -> np.ndarray:
@@ -188,7 +197,8 @@ class ForwardModel:
         if yc.shape != r.shape[:2] or m.shape != yc.shape:
             raise ValueError(f"y_centred {yc.shape} and mask {m.shape} must be (W,N) with points {r.shape}")
         packed = np.concatenate([yc[..., None], m[..., None], r, u], axis=2).astype(np.float32)
-        return wp.array(packed, dtype=float, device=self.device)
+        with self.scope():
+            return wp.array(packed, dtype=float, device=self.device)
 
     def correlation(self, window: wp.array, hypotheses, eps_mle: float, nonnegative: bool,
                     todo=None) -> np.ndarray:
@@ -204,15 +214,17 @@ class ForwardModel:
         if todo.shape != th.shape[:2]:
             raise ValueError(f"todo {todo.shape} must be (W,H) with hypotheses {th.shape}")
         packed = np.concatenate([th, todo[..., None].astype(np.float32)], axis=2)
-        score = wp.empty(th.shape[:2], dtype=wp.float64, device=self.device)
-        wp.launch(K.correlation, dim=score.shape,
-                  inputs=[window, wp.array(packed, dtype=float, device=self.device), float(eps_mle),
-                          int(bool(nonnegative)), self.params], outputs=[score], device=self.device)
-        return score.numpy()
+        with self.scope():
+            score = wp.empty(th.shape[:2], dtype=wp.float64, device=self.device)
+            wp.launch(K.correlation, dim=score.shape,
+                      inputs=[window, wp.array(packed, dtype=float, device=self.device), float(eps_mle),
+                              int(bool(nonnegative)), self.params], outputs=[score], device=self.device)
+            return score.numpy()
 
     def cache(self, shape: tuple) -> wp.array:
         """A zeroed device cache of predictions (W,H,N) for predict_into / cached_correlation."""
-        return wp.zeros(shape, dtype=float, device=self.device)
+        with self.scope():
+            return wp.zeros(shape, dtype=float, device=self.device)
 
     def predict_into(self, cache: wp.array, rows, slots, points, wind, hypotheses: wp.array) -> None:
         """cache[rows[i], h, slots[i]] = C(points[i]; hypotheses[h]) in wind[i]: points, wind (n,3),
@@ -222,28 +234,32 @@ class ForwardModel:
         pts, u = (np.asarray(a, dtype=np.float32) for a in (points, wind))
         if pts.shape != (n, 3) or u.shape != (n, 3):
             raise ValueError(f"points {pts.shape} and wind {u.shape} must be ({n}, 3)")
-        vectors = self._vec3(np.concatenate([pts, u]))                  # one upload each for floats and ints
-        indices = wp.array(np.concatenate([rows, slots]), dtype=int, device=self.device)
-        wp.launch(K.predict_into, dim=(n, hypotheses.shape[0]),
-                  inputs=[vectors[:n], vectors[n:], hypotheses, indices[:n], indices[n:], self.params],
-                  outputs=[cache], device=self.device)
+        with self.scope():
+            vectors = self._vec3(np.concatenate([pts, u]))              # one upload each for floats and ints
+            indices = wp.array(np.concatenate([rows, slots]), dtype=int, device=self.device)
+            wp.launch(K.predict_into, dim=(n, hypotheses.shape[0]),
+                      inputs=[vectors[:n], vectors[n:], hypotheses, indices[:n], indices[n:], self.params],
+                      outputs=[cache], device=self.device)
 
     def cached_correlation(self, cache: wp.array, rows, window: wp.array, eps_mle: float,
-                           nonnegative: bool) -> np.ndarray:
+                           nonnegative: bool, out: wp.array | None = None) -> wp.array:
         """Eq. (proj_mle) of the cached predictions of worlds rows (n,) against an upload_window()
-        of n worlds -> (n,H) float64 (the score of mle.projected_correlation on the same numbers)."""
+        of n worlds -> a device array (n,H) float64 (`out` if given; the score of
+        mle.projected_correlation on the same numbers)."""
         rows = np.asarray(rows, dtype=np.int32).reshape(-1)
         if window.shape[0] != rows.size or window.shape[1] != cache.shape[2]:
             raise ValueError(f"window {window.shape} must hold {rows.size} worlds of {cache.shape[2]} slots")
-        score = wp.empty((rows.size, cache.shape[1]), dtype=wp.float64, device=self.device)
-        wp.launch(K.cached_correlation, dim=score.shape,
-                  inputs=[cache, wp.array(rows, dtype=int, device=self.device), window, float(eps_mle),
-                          int(bool(nonnegative))], outputs=[score], device=self.device)
-        return score.numpy()
+        with self.scope():
+            score = wp.empty((rows.size, cache.shape[1]), dtype=wp.float64, device=self.device) if out is None else out
+            wp.launch(K.cached_correlation, dim=score.shape,
+                      inputs=[cache, wp.array(rows, dtype=int, device=self.device), window, float(eps_mle),
+                              int(bool(nonnegative))], outputs=[score], device=self.device)
+        return score
 
     def vectors(self, x) -> wp.array:
         """Points (H,3) as a device vec3 array (H,), e.g. a fixed grid of hypotheses."""
-        return self._vec3(np.asarray(x, dtype=np.float32).reshape(-1, 3))
+        with self.scope():
+            return self._vec3(np.asarray(x, dtype=np.float32).reshape(-1, 3))
 
     # --- conversions ---
     @staticmethod

@@ -146,25 +146,28 @@ class DeviceSearch:
         self.k = min(cfg.refine_top, len(coarse_grid))
         self.coarse_spacing = np.asarray(coarse_spacing, dtype=np.float64)
         self.lo, self.hi = (wp.vec3d(*np.asarray(b, dtype=np.float64)) for b in (bounds[:, 0], bounds[:, 1]))
-        dev = self.device
-        self.grid = wp.array(np.asarray(coarse_grid, dtype=np.float64), dtype=wp.vec3d, device=dev)
-        W, H = int(nworld), 27 * self.k
-        self.coarse_score = wp.empty((W, len(coarse_grid)), dtype=wp.float64, device=dev)
-        self.centres = wp.empty((W, self.k), dtype=wp.vec3d, device=dev)
-        self.cand = wp.empty((W, H), dtype=wp.vec3d, device=dev)
-        self.score = wp.empty((W, H), dtype=wp.float64, device=dev)
-        self.best = wp.empty((W, 1), dtype=wp.vec3d, device=dev)
-        self.flags = wp.empty(W, dtype=int, device=dev)
+        dev, W, H = self.device, int(nworld), 27 * self.k
+        with forward.scope():
+            self.grid = wp.array(np.asarray(coarse_grid, dtype=np.float64), dtype=wp.vec3d, device=dev)
+            self.coarse_score = wp.empty((W, len(coarse_grid)), dtype=wp.float64, device=dev)
+            self.centres = wp.empty((W, self.k), dtype=wp.vec3d, device=dev)
+            self.cand = wp.empty((W, H), dtype=wp.vec3d, device=dev)
+            self.score = wp.empty((W, H), dtype=wp.float64, device=dev)
+            self.best = wp.empty((W, 1), dtype=wp.vec3d, device=dev)
+            self.flags = wp.empty(W, dtype=int, device=dev)
 
     def run(self, cache: wp.array, rows: np.ndarray, window: wp.array) -> np.ndarray:
         """Estimates (n,3) float64 of the worlds rows (n,) of `cache` (the MLE's coarse predictions
         (W, Hc, N)) against their window (ForwardModel.upload_window of those n worlds)."""
+        with self.forward.scope():
+            return self._run(cache, rows, window)
+
+    def _run(self, cache: wp.array, rows: np.ndarray, window: wp.array) -> np.ndarray:
         cfg, dev, n = self.cfg, self.device, len(rows)
         eps, nonneg, m = float(cfg.eps_mle), int(bool(cfg.nonnegative)), self.forward.params
         launch = lambda kernel, dim, *args: wp.launch(kernel, dim=dim, inputs=list(args), device=dev)
         coarse, centres, flags = self.coarse_score[:n], self.centres[:n], self.flags[:n]
-        launch(K.cached_correlation, coarse.shape, cache, wp.array(np.asarray(rows, dtype=np.int32), device=dev),
-               window, eps, nonneg, coarse)
+        self.forward.cached_correlation(cache, rows, window, eps, nonneg, out=coarse)
         launch(top_of_grid, n, coarse, self.grid, centres)
         flags.fill_(1)
         spacing = self.coarse_spacing.copy()
