@@ -164,7 +164,8 @@ class Onboard:
             rows = np.flatnonzero(valid)
             self.d_kl = np.zeros(self.nworld)
             if rows.size:
-                self.d_kl[rows] = window_mismatch(self.mle.window(rows), theta_mle[rows], self.forward, cfg.kl)
+                self.d_kl[rows] = window_mismatch(self.mle.newest(rows, cfg.kl.buffer), theta_mle[rows],
+                                                  self.forward, cfg.kl)
         with t("supervisor"):
             if self.use_pf:
                 fusing = tracking & valid if cfg.supervisor.pf_fusion == "mle_valid" else tracking

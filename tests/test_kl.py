@@ -66,8 +66,8 @@ def test_window_mismatch_small_at_truth_large_elsewhere():
         r = np.array([[125.0, 60.0 + c, 6.0]])
         mle.add(model.at(r[:, None], wind, src)[:, 0], r, wind)
     cfg = KLConfig(buffer=60)
-    at_truth = window_mismatch(mle.window(), src, model, cfg)
-    wrong = window_mismatch(mle.window(), src + [[0.0, 15.0, 0.0]], model, cfg)
+    at_truth = window_mismatch(mle.newest([0], cfg.buffer), src, model, cfg)
+    wrong = window_mismatch(mle.newest([0], cfg.buffer), src + [[0.0, 15.0, 0.0]], model, cfg)
     assert at_truth[0] < 1e-6 and wrong[0] > 0.5
     with pytest.raises(ConfigError, match="tau"):
         KLConfig(tau=0.0)

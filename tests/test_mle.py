@@ -279,6 +279,12 @@ def test_validity_waits_for_detections_and_window_is_time_ordered():
     np.testing.assert_array_equal(win["r"][0, :, 0], [2, 3, 4, 5])            # oldest first
     np.testing.assert_array_equal(win["mask"][1], [True, True, False, False])
     assert np.all(np.isfinite(theta)) and np.all(theta[:, 2] <= 12.0)
+    newest = mle.newest([1, 0], 3)                                            # the window's newest three
+    np.testing.assert_array_equal(newest["r"][1, :, 0], [3, 4, 5])
+    np.testing.assert_array_equal(newest["r"][0, :2, 0], [0, 1])                # then a masked entry
+    np.testing.assert_array_equal(newest["mask"], [[True, True, False], [True, True, True]])
+    for key in ("y", "r", "wind"):
+        np.testing.assert_array_equal(newest[key][1], win[key][0, 1:])
     mle.reset([1])
     assert mle.window()["count"][1] == 0 and not mle.estimate()[1][1]
 

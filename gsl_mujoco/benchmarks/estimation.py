@@ -66,7 +66,8 @@ def _one(W: int, repeats: int) -> dict:
         pf.update(y, r, wind)
 
     theta, _ = mle.estimate()
-    kl = lambda: window_mismatch(mle.window(), theta, mle.forward, KLConfig())
+    kl = lambda: window_mismatch(mle.newest(np.arange(mle.nworld), KLConfig().buffer), theta, mle.forward,
+                                 KLConfig())
     return {"worlds": W, "mle_add_ms": _time(add, repeats), "mle_estimate_ms": _time(estimate, repeats),
             "pf_update_ms": _time(pf_update, repeats), "kl_ms": _time(kl, repeats),
             "window": mle_cfg.window, "coarse_hypotheses": int(np.prod(mle_cfg.coarse)),

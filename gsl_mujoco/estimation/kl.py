@@ -55,16 +55,9 @@ def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
     return np.maximum(terms.sum(axis=1), 0.0)                          # >= 0 up to round-off
 
 
-def window_mismatch(window: dict, theta, forward: ForwardModel, cfg: KLConfig) -> np.ndarray:
-    """D_KL over the newest cfg.buffer samples of an MLE.window() dict, predicted at theta (W,3)
-    with each sample's filtered wind -> (W,)."""
-    count = np.asarray(window["count"])
-    nb = min(cfg.buffer, window["y"].shape[1])
-    start = np.maximum(count - nb, 0)
-    cols = start[:, None] + np.arange(nb)[None, :]                    # newest nb, left-aligned window
-    valid = cols < count[:, None]
-    cols = np.minimum(cols, window["y"].shape[1] - 1)
-    take = lambda a: np.take_along_axis(a, cols.reshape(cols.shape + (1,) * (a.ndim - 2)), axis=1)
+def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) -> np.ndarray:
+    """D_KL over the samples of MLE.newest(worlds, cfg.buffer) ('y', 'r', 'wind', 'mask'), predicted
+    at theta (W,3) with each sample's filtered wind -> (W,)."""
     theta = np.asarray(theta, dtype=float)
-    pred = forward.predict(take(window["r"]), take(window["wind"]), theta[:, None, :])[:, 0, :]
-    return kl_mismatch(take(window["y"]), pred, cfg.tau, valid)
+    pred = forward.predict(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
+    return kl_mismatch(samples["y"], pred, cfg.tau, samples["mask"])

@@ -210,6 +210,20 @@ class MLE:
         return {"y": take(self._y), "r": take(self._r), "wind": take(self._u),
                 "mask": np.arange(N)[None, :] < filled[:, None], "count": filled}
 
+    def newest(self, worlds, n: int) -> dict:
+        """The newest min(n, window) samples of the worlds (index array (k,)) in time order, oldest
+        first: 'y' (k,n), 'r' and 'wind' (k,n,3), 'mask' (k,n) bool; a world with fewer samples has
+        them left-aligned and masked entries after them (those of window(), gathered directly)."""
+        N = self.cfg.window
+        rows, n = np.asarray(worlds, dtype=np.int64).reshape(-1), min(int(n), N)
+        count = self._count[rows]
+        filled = np.minimum(count, N)
+        cols = np.maximum(filled - n, 0)[:, None] + np.arange(n)[None, :]      # positions in the window
+        mask = cols < filled[:, None]
+        slots = ((count - filled)[:, None] + np.minimum(cols, N - 1)) % N
+        take = lambda a: a[rows[:, None], slots]
+        return {"y": take(self._y), "r": take(self._r), "wind": take(self._u), "mask": mask}
+
     def detections(self) -> np.ndarray:
         """Detections in each world's window, y - b > 3 sigma_e (W,) int."""
         s = self.sensor_cfg
