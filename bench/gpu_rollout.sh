@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # The many-worlds measurements (issue 5) in one run on a GPU machine, after `. .whl4/device-install`
 # (bench/README.md), the headline first (a call cut short keeps what ran): the closed loop with the
-# warp forward backend and the batched-vs-separate comparison, the CPU-vs-CUDA plume tests, the
-# fluid step with the SOR run a chunk of worlds at a time (plume_sor_chunks.json: L2 vs DRAM), the
-# fluid step as one CUDA graph per batch size, then (without QUICK) the host hotspots of 16 worlds
-# and the numpy backend. JSON and run.log under $OUT (default bench/results/gpu).
-# Knobs: GRAPH_WORLDS, ROLLOUT_WORLDS, CHUNK_WORLDS, SOR_CHUNKS (comma lists), QUICK (set: skip the hotspots and the numpy backend).
+# warp backend (the estimators on the card) and the batched-vs-separate comparison, the CPU-vs-CUDA
+# plume and estimator tests, the fluid step with the SOR run a chunk of worlds at a time
+# (plume_sor_chunks.json: L2 vs DRAM), then (without QUICK) the fluid step as one CUDA graph per batch
+# size, the host hotspots of 16 worlds and the numpy backend. JSON and run.log under $OUT (default
+# bench/results/gpu).
+# Knobs: GRAPH_WORLDS, ROLLOUT_WORLDS, CHUNK_WORLDS, SOR_CHUNKS (comma lists), QUICK (set: skip the
+# graph sweep, the hotspots and the numpy backend).
 set -u
 OUT=${OUT:-bench/results/gpu}
 export OMP_NUM_THREADS=2
@@ -18,9 +20,9 @@ step warp 300 $G "${ROLL[@]}" --forward-backend warp --nworld "${ROLLOUT_WORLDS:
 step tests 180 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py tests/test_estimators_devices.py
 step sor_chunks 180 $G bench plume --device cuda --graph-worlds "${CHUNK_WORLDS:-128,1024}" \
   --sor-chunks "${SOR_CHUNKS:-8,16,32,48}" --repeats 3 --json "$OUT/plume_sor_chunks.json"
+if [ -z "${QUICK:-}" ]; then
 step plume 180 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512,1024,4096,8192}" \
   --json "$OUT/plume.json"
-if [ -z "${QUICK:-}" ]; then
 step hotspots 90 $G "${ROLL[@]}" --forward-backend warp --nworld 16 --steps 40 --warmup 200 --compare 0 \
   --hotspots 40 --json "$OUT/rollout_warp16_hotspots.json"
 step numpy 150 $G "${ROLL[@]}" --nworld 128 --steps 20 --warmup 200 --compare 16 --json "$OUT/rollout_numpy.json"

@@ -37,8 +37,10 @@ class ForwardConfig:
     # Oldest puff age integrated over; None: the puff world's ring buffer, puff_capacity * tau_e
     # = 1024 * 0.2 s = 204.8 s (sim), since older puffs no longer exist there.
     max_age: float | None = None         # [s]
-    # Implementation (estimation/forward.py): "numpy" (the reference, on the host) or "warp" (Warp
-    # kernels on the mission's device, with the MLE's fused window scores: for GPU rollouts). Ours.
+    # Implementation (estimation/forward.py): "numpy" (the reference, on the host: the README's
+    # tables, and the faster choice on a CPU) or "warp" (for GPU rollouts: Warp kernels on the
+    # mission's device, and there too the MLE's whole search, the particle filter with its W1 shift,
+    # the wind filter and the EMGR planner, as kernels and torch work; its own random streams). Ours.
     backend: str = "numpy"
 
     def __post_init__(self):
