@@ -6,6 +6,7 @@ import pytest
 from gsl_mujoco.config import ConfigError, ParticleFilterConfig, PlumeConfig, SensorConfig
 from gsl_mujoco.estimation.forward import ForwardModel
 from gsl_mujoco.estimation.particle_filter import ParticleFilter, systematic_resample
+from gsl_mujoco.estimation.particle_filter_device import DeviceParticleFilter
 
 PLUME = PlumeConfig()
 SENSOR = SensorConfig()
@@ -194,9 +195,10 @@ def test_fading_memory_and_prior_particles_recover_from_a_wrong_mode():
     assert recovered >= 3, recovered
 
 
-def test_anchor_particles_are_drawn_around_the_anchor_with_little_mass():
+@pytest.mark.parametrize("filter_class", [ParticleFilter, DeviceParticleFilter])
+def test_anchor_particles_are_drawn_around_the_anchor_with_little_mass(filter_class):
     cfg = ParticleFilterConfig(particles=1000, prior_fraction=0.05, anchor_fraction=0.1, anchor_std=2.0)
-    pf = ParticleFilter(cfg, PLUME, nworld=2, seed=9)
+    pf = filter_class(cfg, PLUME, nworld=2, seed=9)
     anchor = np.array([[120.0, 70.0, 6.0], [np.nan, np.nan, np.nan]])
     pf._resample(np.array([0, 1]), anchor)
     near = np.linalg.norm(pf.particles - anchor[0], axis=2) < 4 * 2.0 * np.sqrt(3)

@@ -1,6 +1,7 @@
 """The particle filter on the forward model's device (particle_filter_device.py): the numpy filter's
-weights for the same ensembles, its recovery of a source, the W1 shift of Eq. (r_emd), resampling,
-defensive particles, and streams that are the worlds' own."""
+weights for the same ensembles, its particles for the same draws, its recovery of a source, the W1
+shift of Eq. (r_emd), resampling, and streams that are the worlds' own (its anchor particles are
+tested with the numpy filter's, test_particle_filter.py)."""
 import numpy as np
 import pytest
 import torch
@@ -127,17 +128,6 @@ def test_systematic_resampling_counts():
     assert np.all(np.abs(counts - 1000 * w.numpy()) < 1.0 + 1e-9)       # each count is floor or ceil of N w
     one = torch.tensor([[0.0, 0.0, 1.0, 0.0]])
     np.testing.assert_array_equal(systematic_resample_torch(one, torch.tensor([0.7])).numpy(), [[2, 2, 2, 2]])
-
-
-def test_defensive_particles_around_the_anchor_with_little_mass():
-    cfg = ParticleFilterConfig(particles=1000, prior_fraction=0.05, anchor_fraction=0.1, anchor_std=2.0)
-    pf = DeviceParticleFilter(cfg, PLUME, nworld=2, seed=9)
-    anchor = np.array([[120.0, 70.0, 6.0], [np.nan, np.nan, np.nan]])
-    pf._resample(np.array([0, 1]), anchor)
-    near = np.linalg.norm(pf.particles - anchor[0], axis=2) < 4 * 2.0 * np.sqrt(3)
-    assert near[0, 850:950].all() and near[1, 850:950].mean() < 0.05
-    assert pf.weights[:, 850:].sum(axis=1) == pytest.approx([cfg.prior_mass] * 2)
-    assert pf.weights.sum(axis=1) == pytest.approx([1.0, 1.0])
 
 
 def test_a_world_runs_the_same_whatever_the_others_do():

@@ -63,19 +63,6 @@ def next_best(score: wp.array2d(dtype=wp.float64), w: int, after_key: wp.float64
 
 
 @wp.kernel
-def top_of_grid(score: wp.array2d(dtype=wp.float64), grid: wp.array(dtype=wp.vec3d),
-                centres: wp.array2d(dtype=wp.vec3d)):
-    """centres[w] = the centres.shape[1] best points of a grid shared by the worlds, best first."""
-    w = wp.tid()
-    h = int(-1)
-    key = wp.float64(0.0)
-    for j in range(centres.shape[1]):
-        h = next_best(score, w, key, h)
-        key = rank_key(score[w, h])
-        centres[w, j] = grid[h]
-
-
-@wp.kernel
 def top_of_candidates(score: wp.array2d(dtype=wp.float64), cand: wp.array2d(dtype=wp.vec3d),
                       centres: wp.array2d(dtype=wp.vec3d)):
     """centres[w] = the centres.shape[1] best of world w's candidates, best first."""
@@ -147,8 +134,9 @@ class DeviceSearch:
         self.coarse_spacing = np.asarray(coarse_spacing, dtype=np.float64)
         self.lo, self.hi = (wp.vec3d(*np.asarray(b, dtype=np.float64)) for b in (bounds[:, 0], bounds[:, 1]))
         dev, W, H = self.device, int(nworld), 27 * self.k
-        with forward.scope():
-            self.grid = wp.array(np.asarray(coarse_grid, dtype=np.float64), dtype=wp.vec3d, device=dev)
+        grid = np.broadcast_to(np.asarray(coarse_grid, dtype=np.float64), (W,) + np.shape(coarse_grid))
+        with forward.scope():              # the coarse grid as every world's candidates (48 kB a world)
+            self.grid = wp.array(np.ascontiguousarray(grid), dtype=wp.vec3d, device=dev)
             self.coarse_score = wp.empty((W, len(coarse_grid)), dtype=wp.float64, device=dev)
             self.centres = wp.empty((W, self.k), dtype=wp.vec3d, device=dev)
             self.cand = wp.empty((W, H), dtype=wp.vec3d, device=dev)
@@ -168,7 +156,7 @@ class DeviceSearch:
         launch = lambda kernel, dim, *args: wp.launch(kernel, dim=dim, inputs=list(args), device=dev)
         coarse, centres, flags = self.coarse_score[:n], self.centres[:n], self.flags[:n]
         self.forward.cached_correlation(cache, rows, window, eps, nonneg, out=coarse)
-        launch(top_of_grid, n, coarse, self.grid, centres)
+        launch(top_of_candidates, n, coarse, self.grid[:n], centres)
         flags.fill_(1)
         spacing = self.coarse_spacing.copy()
         for _ in range(cfg.refine_levels):

@@ -18,7 +18,25 @@ from ..config.estimation import ForwardConfig, ParticleFilterConfig
 from ..rewards import posterior_shift
 from .forward import ForwardModel, check_bounds, source_bounds
 
-__all__ = ["ParticleFilter", "systematic_resample", "binned_entropy"]
+__all__ = ["ParticleFilter", "systematic_resample", "binned_entropy", "defensive_counts", "update_inputs"]
+
+
+def update_inputs(y, r, wind, mask, nworld: int) -> tuple:
+    """An update's y (W,), r (W,3), wind (W,3) as float arrays of those shapes and mask (W,) bool
+    (None: all worlds)."""
+    y, r, wind = (np.asarray(a, dtype=float) for a in (y, r, wind))
+    if y.shape != (nworld,) or r.shape != (nworld, 3) or wind.shape != (nworld, 3):
+        raise ConfigError(f"y {y.shape}, r {r.shape}, wind {wind.shape} must be ({nworld},), "
+                          f"({nworld}, 3), ({nworld}, 3)")
+    return y, r, wind, (np.ones(nworld, bool) if mask is None else np.asarray(mask, dtype=bool))
+
+
+def defensive_counts(cfg: ParticleFilterConfig) -> tuple:
+    """(n_anchor, n_anchor + n_prior): how many of the last particles a resampling redraws around the
+    anchor, and how many in all with the prior's."""
+    n = cfg.particles
+    n_anchor = int(round(cfg.anchor_fraction * n))
+    return n_anchor, n_anchor + int(round(cfg.prior_fraction * n))
 
 
 def binned_entropy(particles: np.ndarray, weights: np.ndarray, bounds: np.ndarray, bins) -> np.ndarray:
@@ -192,11 +210,7 @@ class ParticleFilter:
         the anchor particles of a resampling are drawn (rows with NaN draw none). A world whose
         likelihood is -inf (or NaN) for every particle keeps its weights: the measurement explains
         nothing."""
-        y, r, wind = (np.asarray(a, dtype=float) for a in (y, r, wind))
-        if y.shape != (self.nworld,) or r.shape != (self.nworld, 3) or wind.shape != (self.nworld, 3):
-            raise ConfigError(f"y {y.shape}, r {r.shape}, wind {wind.shape} must be ({self.nworld},), "
-                              f"({self.nworld}, 3), ({self.nworld}, 3)")
-        mask = np.ones(self.nworld, bool) if mask is None else np.asarray(mask, dtype=bool)
+        y, r, wind, mask = update_inputs(y, r, wind, mask, self.nworld)
         self.resampled = np.zeros(self.nworld, dtype=bool)
         masked = np.flatnonzero(mask)
         self._weights_before[masked] = self.weights[masked]
@@ -239,8 +253,7 @@ class ParticleFilter:
         without a finite anchor draw from the prior instead) and n_prior from the uniform prior,
         together holding prior_mass of the weight."""
         cfg, n = self.cfg, self.cfg.particles
-        n_prior, n_anchor = int(round(cfg.prior_fraction * n)), int(round(cfg.anchor_fraction * n))
-        n_def = n_prior + n_anchor
+        n_anchor, n_def = defensive_counts(cfg)
         self.weights[idx] = 1.0 / n
         if n_def == 0 or n_def >= n:
             return

@@ -20,7 +20,7 @@ from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, ParticleFilterConfig
 from ..philox import Streams
 from .forward import ForwardModel, check_bounds, source_bounds
-from .particle_filter import binned_entropy
+from .particle_filter import binned_entropy, defensive_counts, update_inputs
 
 __all__ = ["DeviceParticleFilter", "systematic_resample_torch", "merged_w1"]
 
@@ -142,11 +142,7 @@ class DeviceParticleFilter:
     def update(self, y, r, wind, mask=None, anchor=None) -> None:
         """ParticleFilter.update: weigh by y (W,) at r (W,3) in wind (W,3) for the masked worlds, then
         resample those whose ESS fell below ess_threshold * N_p (anchor (W,3): see ParticleFilter)."""
-        y, r, wind = (np.asarray(a, dtype=float) for a in (y, r, wind))
-        if y.shape != (self.nworld,) or r.shape != (self.nworld, 3) or wind.shape != (self.nworld, 3):
-            raise ConfigError(f"y {y.shape}, r {r.shape}, wind {wind.shape} must be ({self.nworld},), "
-                              f"({self.nworld}, 3), ({self.nworld}, 3)")
-        mask = np.ones(self.nworld, bool) if mask is None else np.asarray(mask, dtype=bool)
+        y, r, wind, mask = update_inputs(y, r, wind, mask, self.nworld)
         self.resampled = np.zeros(self.nworld, dtype=bool)
         masked = torch.as_tensor(np.flatnonzero(mask), device=self.dev)
         self._weights_before[masked] = self._weights[masked]
@@ -185,8 +181,7 @@ class DeviceParticleFilter:
         """ParticleFilter._redraw_defensive: the last n_anchor + n_prior particles around the anchor
         (rows without a finite one: from the prior) and from the prior, holding prior_mass."""
         cfg, n = self.cfg, self.cfg.particles
-        n_prior, n_anchor = int(round(cfg.prior_fraction * n)), int(round(cfg.anchor_fraction * n))
-        n_def = n_prior + n_anchor
+        n_anchor, n_def = defensive_counts(cfg)
         self._weights[rows] = 1.0 / n
         if n_def == 0 or n_def >= n:
             return
