@@ -4,12 +4,12 @@ A sliding window of N measurements per world; hypotheses are scored with Eq. (pr
 forward model driven by the fractional-filtered wind, Eq. (gl_weights), recorded with each sample.
 The search is coarse-to-fine: the coarse grid's predictions are cached per window slot (each new
 sample costs one column of H_coarse forward evaluations), so a coarse pass is one product per
-world; then `refine_levels` 3x3x3 stencils at halving spacing around the `refine_top` best points, and a
-hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum. With the forward model's "numpy"
-backend the refinement and the hill-climb predict each distinct position once per search (ScoreMemo:
-about half the candidates repeat one), and the scores are those of the full prediction arrays, bit
-for bit. With "warp" the coarse cache and the whole search live on the model's device
-(mle_device.py): a search moves its window there and its estimates back.
+world; then `refine_levels` 3x3x3 stencils at halving spacing around the `refine_top` best points,
+and a hill-climb on the fine lattice (at most `polish_steps` moves) to a local maximum. With the
+forward model's "numpy" backend the refinement and the hill-climb predict each distinct position
+once per search (ScoreMemo: about half the candidates repeat one), and the scores are those of the
+full prediction arrays, bit for bit. With "warp" the coarse cache and the whole search live on the
+model's device (mle_device.py): a search moves its window there and its estimates back.
 """
 from __future__ import annotations
 
