@@ -133,7 +133,8 @@ class ForwardModel:
             setattr(self.params, name, value)
         # on a GPU every estimator kernel, allocation and copy goes to torch's stream, in order with the
         # torch work of the device estimators (particle filter, planner) and apart from the plume's
-        self._stream = wp.stream_from_torch(torch.device(self.device)) if self.device != "cpu" else None
+        on_gpu = self.device != "cpu" and cfg.backend == "warp"
+        self._stream = wp.stream_from_torch(torch.device(self.device)) if on_gpu else None
 
     def scope(self):
         """A context in which Warp works on the estimators' stream (torch's; nothing on the CPU)."""
@@ -145,10 +146,10 @@ class ForwardModel:
         r, u, th = self._inputs(points, wind, hypotheses)
         if self.cfg.backend == "warp":                               # one upload for the three inputs
             n = r.shape[0] * r.shape[1]
-            packed = self._vec3(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]))
-            views = [packed[:n].reshape(r.shape[:2]), packed[n:2 * n].reshape(r.shape[:2]),
-                     packed[2 * n:].reshape(th.shape[:2])]
             with self.scope():
+                packed = self._vec3(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]))
+                views = [packed[:n].reshape(r.shape[:2]), packed[n:2 * n].reshape(r.shape[:2]),
+                         packed[2 * n:].reshape(th.shape[:2])]
                 out = wp.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=float, device=self.device)
                 wp.launch(K.predict, dim=out.shape, inputs=views + [self.params], outputs=[out], device=self.device)
                 return out.numpy().astype(np.float64)
