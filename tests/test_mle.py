@@ -289,6 +289,22 @@ def test_validity_waits_for_detections_and_window_is_time_ordered():
     assert mle.window()["count"][1] == 0 and not mle.estimate()[1][1]
 
 
+def test_detections_are_counted_as_samples_enter_and_leave_the_window():
+    """The running count equals a recount of the window's detections through masked steps, ring
+    wrap-arounds and a reset."""
+    cfg, sensor = MLEConfig(alpha=0.0, window=7), SensorConfig()
+    mle, rng = MLE(cfg, PLUME, nworld=3), np.random.default_rng(8)
+    for k in range(60):
+        if k == 30:
+            mle.reset([2])
+        y = sensor.bias + np.where(rng.random(3) < 0.4, 1e-2, 0.0)
+        mle.add(y, rng.uniform(10, 50, (3, 3)), np.array([[1.5, 0, 0]] * 3), mask=rng.random(3) < 0.7)
+        win = mle.window()
+        recount = ((win["y"] - sensor.bias > sensor.detection_threshold) & win["mask"]).sum(axis=1)
+        np.testing.assert_array_equal(mle.detections(), recount)
+    assert mle.detections().max() > 0
+
+
 def test_bad_config_and_inputs():
     with pytest.raises(ConfigError, match="alpha"):
         MLEConfig(alpha=0.5)

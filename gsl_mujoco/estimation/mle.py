@@ -156,6 +156,7 @@ class MLE:
         else:
             self._a_coarse = np.zeros((W, Hc, N), dtype=np.float32)
         self._count = np.zeros(W, dtype=np.int64)                    # samples added since reset
+        self._detected = np.zeros(W, dtype=np.int64)               # detections in the window
         self._dirty = np.zeros(W, dtype=np.int64)                  # samples since the last search
         self.theta = np.tile(self.bounds.mean(axis=1), (W, 1))
         self.valid = np.zeros(W, dtype=bool)
@@ -172,6 +173,7 @@ class MLE:
         for buf in (self._y, self._r, self._u) + (() if self._on_device else (self._a_coarse,)):
             buf[idx] = 0.0
         self._count[idx] = 0
+        self._detected[idx] = 0
         self._dirty[idx] = 0
         self.theta[idx] = self.bounds.mean(axis=1)
         self.valid[idx] = False
@@ -188,6 +190,8 @@ class MLE:
         if idx.size == 0:
             return
         slot = self._count[idx] % self.cfg.window
+        leaving = (self._count[idx] >= self.cfg.window) & self._is_detection(self._y[idx, slot])
+        self._detected[idx] += self._is_detection(y[idx]).astype(np.int64) - leaving
         self._y[idx, slot], self._r[idx, slot], self._u[idx, slot] = y[idx], r[idx], u[idx]
         if self._on_device:
             self.forward.predict_into(self._a_coarse, idx, slot, r[idx], u[idx], self._grid)
@@ -225,11 +229,12 @@ class MLE:
         return {"y": take(self._y), "r": take(self._r), "wind": take(self._u), "mask": mask}
 
     def detections(self) -> np.ndarray:
-        """Detections in each world's window, y - b > 3 sigma_e (W,) int."""
-        s = self.sensor_cfg
-        filled = np.minimum(self._count, self.cfg.window)
-        in_window = np.arange(self.cfg.window)[None, :] < filled[:, None]   # slots fill in order
-        return ((self._y - s.bias > s.detection_threshold) & in_window).sum(axis=1)
+        """Detections in each world's window, y - b > 3 sigma_e (W,) int (counted as samples enter
+        and leave the ring)."""
+        return self._detected.copy()
+
+    def _is_detection(self, y: np.ndarray) -> np.ndarray:
+        return y - self.sensor_cfg.bias > self.sensor_cfg.detection_threshold
 
     def estimate(self) -> tuple:
         """-> (theta (W,3) [m], valid (W,) bool). A world searches again once cfg.refresh_every new
