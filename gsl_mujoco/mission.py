@@ -62,7 +62,9 @@ class Mission:
             autonomy_cfg or AutonomyConfig(flight_band=tuple(task.flight_band), v_max=task.v_max),
             autonomy_overrides)
         self.plume = PlumeWorld(self.plume_cfg, self.nplume, device)
-        self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=0)
+        # with the warp backend (GPU rollouts) the sensor noise is drawn there too, for all drones at once
+        on_device = self.autonomy_cfg.forward.backend == "warp"
+        self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=0, device=self.plume.device if on_device else None)
         if model is None and task.vehicle == "quadrotor":     # the quadrotor flies in the MJCF scene
             model = build_model(self.plume_cfg)
         self.vehicle = make_vehicle(task.vehicle_config(self.plume_cfg), W, model)

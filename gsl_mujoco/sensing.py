@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import ConfigError, SensorConfig
+from .philox import Streams
 
 
 class Sensor:
@@ -15,14 +16,17 @@ class Sensor:
 
     seed: nworld ints (one stream per world, default_rng(seed_i): a world of a batched mission draws
     the noise it draws alone) or one int (one stream per world spawned from it), so each world's
-    noise is reproducible and independent of the others.
+    noise is reproducible and independent of the others. With a `device` (the GPU rollouts'
+    forward.backend "warp") the streams are Philox streams drawn there in one call for all worlds
+    (gsl_mujoco.philox), the same seeds' other numbers.
     """
 
-    def __init__(self, cfg: SensorConfig, nworld: int = 1, seed=0):
+    def __init__(self, cfg: SensorConfig, nworld: int = 1, seed=0, device: str | None = None):
         if int(nworld) < 1:
             raise ConfigError(f"nworld = {nworld!r} must be >= 1")
         self.cfg = cfg
         self.nworld = int(nworld)
+        self.device = device
         self.reset(seed)
 
     def reset(self, seed) -> None:
@@ -30,20 +34,26 @@ class Sensor:
         seeds = np.asarray(seed).reshape(-1)
         if seeds.dtype.kind not in "iu":
             raise ConfigError(f"seed = {seed!r} must be an int or {self.nworld} ints")
-        if seeds.size == self.nworld:        # checked first: one world's seed is its own stream's
+        if seeds.size not in (1, self.nworld):
+            raise ConfigError(f"seed has {seeds.size} entries, expected 1 or nworld = {self.nworld}")
+        if self.device is not None:
+            self._streams = Streams(seeds, self.nworld, self.device)
+        elif seeds.size == self.nworld:      # checked first: one world's seed is its own stream's
             self._rngs = [np.random.default_rng(int(s)) for s in seeds]
         elif seeds.size == 1:
             self._rngs = [np.random.default_rng(s) for s in
                           np.random.SeedSequence(int(seeds[0])).spawn(self.nworld)]
-        else:
-            raise ConfigError(f"seed has {seeds.size} entries, expected 1 or nworld = {self.nworld}")
 
     def measure(self, true_conc) -> np.ndarray:
         """Readings y (nworld, ...) [kg/m^3] from true concentrations C (nworld, ...)."""
         c = np.asarray(true_conc, np.float64)
         if c.ndim == 0 or c.shape[0] != self.nworld:
             raise ConfigError(f"true_conc has shape {c.shape}, expected ({self.nworld}, ...)")
-        noise = np.stack([rng.standard_normal(c.shape[1:]) for rng in self._rngs])
+        if self.device is not None:
+            m = int(np.prod(c.shape[1:], dtype=np.int64))
+            noise = self._streams.normal(np.arange(self.nworld), m).cpu().numpy().reshape(c.shape)
+        else:
+            noise = np.stack([rng.standard_normal(c.shape[1:]) for rng in self._rngs])
         return c + self.cfg.bias + self.cfg.noise_std * noise
 
 

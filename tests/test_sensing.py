@@ -10,22 +10,24 @@ from gsl_mujoco.sensing import Sensor, compress, detected, signal
 CFG = SensorConfig()
 
 
-def test_reading_mean_and_std():
-    sensor = Sensor(CFG, nworld=3, seed=1)
+@pytest.mark.parametrize("device", [None, "cpu"], ids=["numpy", "philox"])
+def test_reading_mean_and_std(device):
+    sensor = Sensor(CFG, nworld=3, seed=1, device=device)
     conc = np.array([0.0, 2e-4, 3e-3])
     y = np.stack([sensor.measure(conc) for _ in range(20000)])
     np.testing.assert_allclose(y.mean(0), conc + CFG.bias, atol=4 * CFG.noise_std / math.sqrt(20000))
     np.testing.assert_allclose(y.std(0), CFG.noise_std, rtol=0.03)
 
 
-def test_noise_is_seeded_per_world():
-    a = Sensor(CFG, 2, seed=[4, 5]).measure(np.zeros((2, 100)))
-    b = Sensor(CFG, 2, seed=[4, 5]).measure(np.zeros((2, 100)))
-    c = Sensor(CFG, 2, seed=[4, 6]).measure(np.zeros((2, 100)))
+@pytest.mark.parametrize("device", [None, "cpu"], ids=["numpy", "philox"])
+def test_noise_is_seeded_per_world(device):
+    a = Sensor(CFG, 2, seed=[4, 5], device=device).measure(np.zeros((2, 100)))
+    b = Sensor(CFG, 2, seed=[4, 5], device=device).measure(np.zeros((2, 100)))
+    c = Sensor(CFG, 2, seed=[4, 6], device=device).measure(np.zeros((2, 100)))
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a[0], c[0])
     assert not np.allclose(a[1], c[1])
-    d = Sensor(CFG, 2, seed=4).measure(np.zeros((2, 100)))
+    d = Sensor(CFG, 2, seed=4, device=device).measure(np.zeros((2, 100)))
     assert not np.allclose(d[0], d[1])          # one int seed still gives independent worlds
 
 
