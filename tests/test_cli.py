@@ -84,3 +84,21 @@ def test_bench_rollout_plume_grid_reaches_the_mission(capsys):
     assert Mission("stage1", nplume=2, **rollout.mission_kwargs(args)).plume.wind.shape == (2, 8, 4, 4)
     assert cli.main(["bench", "rollout", "--plume-grid", "16,8", "--workers", ""]) == 2
     assert "--plume-grid [16, 8]: give three cell counts NX,NY,NZ" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("backend", ["numpy", "warp"])
+def test_bench_estimation_searches_every_world_it_times(backend, monkeypatch):
+    """`gsl bench estimation` times a full search per call (each world due), on either backend."""
+    from gsl_mujoco.benchmarks import estimation
+    from gsl_mujoco.estimation.mle import MLE
+
+    searched = []
+    search = MLE._search
+    monkeypatch.setattr(MLE, "_search", lambda self, idx: searched.append(len(idx)) or search(self, idx))
+    args = cli.build_parser().parse_args(["bench", "estimation", "--worlds", "2", "--repeats", "1",
+                                          "--forward-backend", backend])
+    out = estimation.run(args)
+    row = out["results"][0]
+    assert out["forward_backend"] == backend and row["worlds"] == 2
+    assert all(row[k] > 0 for k in ("mle_add_ms", "mle_estimate_ms", "pf_update_ms", "kl_ms", "planner_ms"))
+    assert searched.count(2) >= 3                 # the first estimate, then the timed calls
