@@ -14,15 +14,20 @@ OUT=${OUT:-bench/results/gpu}
 export OMP_NUM_THREADS=2
 . "$(dirname "$0")/gpu_env.sh"
 start_log run.log
-step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; echo "$name rc $?" >> "$LOG"; }
+step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; RC=$?; echo "$name rc $RC" >> "$LOG"; }
 ROLL=(bench rollout --device cuda --drones-per-plume 1 --workers '')
 step warp 300 $G "${ROLL[@]}" --forward-backend warp --nworld "${ROLLOUT_WORLDS:-16,128,512}" --steps 20 --warmup 200 --compare 16 \
   --json "$OUT/rollout_warp.json"
+WARP_RC=$RC
 step tests 180 python3 -m pytest -q -p no:cacheprovider tests/test_plume_devices.py tests/test_estimators_devices.py
 step estimation 120 $G bench estimation --device cuda --forward-backend warp --worlds "${ESTIMATION_WORLDS:-16,128,1024,4096}" \
   --repeats 5 --json "$OUT/estimation_warp.json"
 step sor_chunks 180 $G bench plume --device cuda --graph-worlds "${CHUNK_WORLDS:-128,1024}" \
   --sor-chunks "${SOR_CHUNKS:-8,16,32,48}" --repeats 3 --json "$OUT/plume_sor_chunks.json"
+if [ "$WARP_RC" != 0 ]; then      # the warp backend failed: the numpy backend's closed loop instead
+step numpy_fallback 150 $G "${ROLL[@]}" --nworld "${ROLLOUT_WORLDS:-16,128,512}" --steps 20 --warmup 200 \
+  --compare 0 --json "$OUT/rollout_numpy.json"
+fi
 if [ -z "${QUICK:-}" ]; then
 step plume 180 $G bench plume --device cuda --graph-worlds "${GRAPH_WORLDS:-1,16,64,128,256,512,1024,4096,8192}" \
   --json "$OUT/plume.json"
