@@ -1,5 +1,5 @@
 """Counter-based random numbers for kernels: Philox4x32-10 (Salmon et al., "Parallel random numbers:
-as easy as 1, 2, 3", SC 2011; the generator of cuRAND, JAX and PyTorch's CUDA backend).
+as easy as 1, 2, 3", SC 2011; one of cuRAND's generators, and PyTorch's on CUDA).
 
 A draw is a pure function of a 64-bit key and a 128-bit counter, so every world keeps its own stream
 (key: from the world's seed; counter: the world's draw count and the element's index) and a world's
