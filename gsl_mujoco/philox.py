@@ -9,8 +9,8 @@ answers of the Random123 distribution (tests/test_philox.py).
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
 import torch
+import warp as wp
 
 from .warp_util import resolve_device
 
