@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# The device estimators and the plume on a GPU with Warp alone (bench/lean_warp.sh): call 1 carries
+# .whl5 and runs `mkdir -p /tmp/stage && cp .whl5/* /tmp/stage/`; call 2 carries .whl-all and runs
+# `OUT=$OUT bash bench/gpu_estimators.sh`. The machine's own torch, numpy and pytest are used.
+# Writes estimation_warp.json (ms per block at 16-4 096 worlds), the CPU-vs-CUDA tests' log and
+# plume_sor_chunks.json under $OUT (default bench/results/gpu), with run.log.
+set -u
+OUT=${OUT:-bench/results/gpu}
+mkdir -p /tmp/site2 "$OUT"
+if [ ! -d /tmp/site2/warp ]; then
+  cat /tmp/stage/warp.xz.00 .whl-all/warp.xz.01 > /tmp/w.tar.xz || exit 3
+  python3 -c "import tarfile; tarfile.open('/tmp/w.tar.xz', 'r:xz').extractall('/tmp/site2')" || exit 3
+fi
+ln -sfn ../agents gsl_mujoco/agents
+ln -sfn ../models gsl_mujoco/models
+export PYTHONPATH=/tmp/site2:$PWD PYTHONUNBUFFERED=1 OMP_NUM_THREADS=2
+G="python3 -m gsl_mujoco.cli"
+LOG="$OUT/run.log"
+step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; echo "$name rc $?" >> "$LOG"; }
+{ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
+  python3 -c "import torch, numpy, warp; print('torch', torch.__version__, 'numpy', numpy.__version__, 'warp', warp.__version__)"; } > "$LOG" 2>&1
+step estimation 170 $G bench estimation --device cuda --forward-backend warp --worlds "${ESTIMATION_WORLDS:-16,128,1024,4096}" \
+  --repeats 5 --json "$OUT/estimation_warp.json"
+step tests 120 python3 -m pytest -q -p no:cacheprovider tests/test_estimators_devices.py tests/test_plume_devices.py
+step sor_chunks 150 $G bench plume --device cuda --graph-worlds "${CHUNK_WORLDS:-128,1024}" \
+  --sor-chunks "${SOR_CHUNKS:-16,32}" --repeats 3 --json "$OUT/plume_sor_chunks.json"
+tail -c 6000 "$LOG"
