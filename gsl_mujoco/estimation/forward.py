@@ -207,7 +207,8 @@ class ForwardModel:
         score as mle.projected_correlation(Y, self.predict(points, wind, hypotheses), ...), without
         the (W,H,N) predictions (each thread sums its hypothesis over the window), with one transfer
         each way per call. todo (W,H) bool, optional: only those hypotheses are evaluated, the others
-        score 0."""
+        score 0. The host's handle on the kernel that the device search (mle_device.py) runs: a
+        search loop over these scores is what that search is tested against."""
         th = np.asarray(hypotheses, dtype=np.float32)
         if th.ndim != 3 or th.shape[2] != 3 or th.shape[0] != window.shape[0]:
             raise ValueError(f"hypotheses {th.shape} must be (W,H,3) with a window of {window.shape[0]} worlds")
