@@ -45,3 +45,59 @@ def test_particle_filter_on_cuda_follows_the_cpu_one():
         runs.append((pf.weights, pf.estimate))
     np.testing.assert_allclose(runs[1][0], runs[0][0], rtol=1e-3, atol=1e-12)
     np.testing.assert_allclose(runs[3][1], runs[2][1], atol=2.0)
+
+
+def test_planner_wind_filter_and_sensor_on_cuda_follow_the_cpu_ones():
+    """The EMGR planner (same choices, velocities to float32 round-off of the kernel), the wind filter
+    (float64 sums) and the sensor's Philox noise (the same bits) on both devices."""
+    import torch
+
+    from gsl_mujoco.config import EMGRConfig
+    from gsl_mujoco.estimation.fractional import DeviceFractionalWindFilter
+    from gsl_mujoco.planning.emgr_device import DeviceEMGRPlanner
+    from gsl_mujoco.sensing import Sensor
+
+    rng = np.random.default_rng(4)
+    n = 64
+    theta = np.stack([rng.uniform(40, 200, n), rng.uniform(20, 100, n), rng.uniform(0, 10, n)], 1)
+    wind = np.stack([rng.uniform(0.5, 2.5, n), rng.uniform(-1, 1, n), np.zeros(n)], 1)
+    r = np.clip(theta + np.stack([rng.uniform(-10, 60, n), rng.uniform(-20, 20, n), rng.uniform(4, 15, n)], 1),
+                (0, 0, 4), (256, 128, 60))
+    out = {}
+    for device in ("cpu", "cuda"):
+        model = ForwardModel(PLUME, WARP, device)
+        planner = DeviceEMGRPlanner(EMGRConfig(), (256, 128, 128), (4, 60), model.device)
+        wind_t = torch.as_tensor(wind, device=model.device)
+        v = planner.velocity(lambda p, t: model.predict_on_device(p, wind_t, t), r, theta, None)
+        filt = DeviceFractionalWindFilter(-0.4, 50, n, model.device)
+        winds = [filt.update(wind + 0.1 * k) for k in range(60)]
+        noise = Sensor(SensorConfig(), n, seed=3, device=model.device).measure(np.zeros((n, 5)))
+        out[device] = (v, planner.choice.cpu().numpy(), np.array(winds), noise)
+    assert (out["cuda"][1] == out["cpu"][1]).mean() >= 0.95
+    same = out["cuda"][1] == out["cpu"][1]
+    np.testing.assert_allclose(out["cuda"][0][same], out["cpu"][0][same], rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(out["cuda"][2], out["cpu"][2], rtol=1e-12)
+    np.testing.assert_array_equal(out["cuda"][3], out["cpu"][3])
+
+
+def test_a_warp_backend_mission_runs_on_cuda():
+    """The closed loop with the estimators on the card: finite states and rewards, drones that track,
+    and a plume world's seed that changes only its own drones (needs MuJoCo: skipped with Warp alone,
+    bench/gpu_estimators.sh)."""
+    pytest.importorskip("mujoco")
+    from gsl_mujoco.mission import Mission
+
+    plume = PlumeConfig(grid=(32, 16, 16), puff_capacity=256)
+    actions = np.random.default_rng(3).uniform(-1, 1, size=(250, 4, 3))
+    runs = []
+    for seeds in ([10, 20], [10, 21]):
+        m = Mission("stage1", nplume=2, drones_per_plume=2, seeds=seeds, autoreset=False, plume_cfg=plume,
+                    device="cuda", autonomy_overrides={"forward.backend": "warp"})
+        obs = [m.reset()]
+        for a in actions:
+            o, reward, *_ = m.step(a)
+            assert np.all(np.isfinite(o)) and np.all(np.isfinite(reward))
+            obs.append(o)
+        runs.append(np.array(obs))
+    np.testing.assert_array_equal(runs[0][:, :2], runs[1][:, :2])
+    assert not np.allclose(runs[0][:, 2:], runs[1][:, 2:])
