@@ -12,9 +12,10 @@ import numpy as np
 import torch
 import warp as wp
 
+from .config import ConfigError
 from .warp_util import resolve_device
 
-__all__ = ["philox_words", "stream_keys", "Streams"]
+__all__ = ["philox_words", "world_sequences", "stream_keys", "Streams"]
 
 _M0, _M1 = wp.constant(wp.uint64(0xD2511F53)), wp.constant(wp.uint64(0xCD9E8D57))
 _W0, _W1 = wp.constant(wp.uint32(0x9E3779B9)), wp.constant(wp.uint32(0xBB67AE85))
@@ -75,17 +76,21 @@ def philox_words(counters, keys) -> np.ndarray:
     return out.numpy()
 
 
-def stream_keys(seed, nworld: int) -> np.ndarray:
-    """Keys (nworld, 2) uint32 of the worlds' streams: one seed per world (each its own stream), or
-    one int split into nworld streams (numpy's SeedSequence.spawn)."""
+def world_sequences(seed, nworld: int) -> list:
+    """The seeding rule of every per-world stream, numpy's or Philox's: nworld SeedSequences from one
+    seed per world (each its own stream: a world of a batched mission draws what it draws alone) or
+    from one int split into nworld streams (SeedSequence.spawn)."""
     seeds = np.asarray(seed, dtype=np.int64).reshape(-1)
     if seeds.size == nworld:                         # checked first: one world's seed is its own stream's
-        sequences = [np.random.SeedSequence(int(s)) for s in seeds]
-    elif seeds.size == 1:
-        sequences = np.random.SeedSequence(int(seeds[0])).spawn(nworld)
-    else:
-        raise ValueError(f"seed has {seeds.size} entries; give one int or one per world ({nworld})")
-    return np.stack([q.generate_state(2, np.uint32) for q in sequences])
+        return [np.random.SeedSequence(int(s)) for s in seeds]
+    if seeds.size == 1:
+        return np.random.SeedSequence(int(seeds[0])).spawn(nworld)
+    raise ConfigError(f"seed has {seeds.size} entries; give one int or one per world ({nworld})")
+
+
+def stream_keys(seed, nworld: int) -> np.ndarray:
+    """Keys (nworld, 2) uint32 of the worlds' Philox streams (world_sequences)."""
+    return np.stack([q.generate_state(2, np.uint32) for q in world_sequences(seed, nworld)])
 
 
 class Streams:
@@ -98,6 +103,7 @@ class Streams:
         self.torch_device = torch.device(self.device)
         self.keys = torch.as_tensor(self._packed(stream_keys(seed, nworld)), device=self.torch_device)
         self.calls = torch.zeros(nworld, dtype=torch.int64, device=self.torch_device)
+        self._stream = wp.stream_from_torch(self.torch_device) if self.device != "cpu" else None   # torch's
 
     def reseed(self, rows, seeds) -> None:
         """Restart the streams of worlds rows (n,) from their seeds (n,) (one per world)."""
@@ -122,8 +128,7 @@ class Streams:
         out = torch.empty((len(rows), m), dtype=torch.float64, device=self.torch_device)
         if out.numel():
             keys, calls = self.keys[rows].contiguous(), self.calls[rows].contiguous()
-            stream = wp.stream_from_torch(self.torch_device) if self.device != "cpu" else None
             wp.launch(_draw, dim=out.shape, inputs=[wp.from_torch(keys), wp.from_torch(calls), int(normal)],
-                      outputs=[wp.from_torch(out)], device=self.device, stream=stream)
+                      outputs=[wp.from_torch(out)], device=self.device, stream=self._stream)
             self.calls[rows] += 1
         return out

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import ConfigError, SensorConfig
-from .philox import Streams
+from .philox import Streams, world_sequences
 
 
 class Sensor:
@@ -34,15 +34,10 @@ class Sensor:
         seeds = np.asarray(seed).reshape(-1)
         if seeds.dtype.kind not in "iu":
             raise ConfigError(f"seed = {seed!r} must be an int or {self.nworld} ints")
-        if seeds.size not in (1, self.nworld):
-            raise ConfigError(f"seed has {seeds.size} entries, expected 1 or nworld = {self.nworld}")
         if self.device is not None:
             self._streams = Streams(seeds, self.nworld, self.device)
-        elif seeds.size == self.nworld:      # checked first: one world's seed is its own stream's
-            self._rngs = [np.random.default_rng(int(s)) for s in seeds]
-        elif seeds.size == 1:
-            self._rngs = [np.random.default_rng(s) for s in
-                          np.random.SeedSequence(int(seeds[0])).spawn(self.nworld)]
+        else:
+            self._rngs = [np.random.default_rng(q) for q in world_sequences(seeds, self.nworld)]
 
     def measure(self, true_conc) -> np.ndarray:
         """Readings y (nworld, ...) [kg/m^3] from true concentrations C (nworld, ...)."""

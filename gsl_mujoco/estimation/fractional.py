@@ -52,11 +52,16 @@ class FractionalWindFilter:
         self._count[idx] = 0
         self.filtered[idx] = 0.0
 
-    def update(self, wind) -> np.ndarray:
-        """Append wind (W,3) [m/s] to every world's history -> filtered wind (W,3)."""
+    def _winds(self, wind) -> np.ndarray:
+        """wind as float (W,3), else a ConfigError naming its shape."""
         u = np.asarray(wind, dtype=float)
         if u.shape != (self.nworld, 3):
             raise ConfigError(f"wind has shape {u.shape}; expected ({self.nworld}, 3)")
+        return u
+
+    def update(self, wind) -> np.ndarray:
+        """Append wind (W,3) [m/s] to every world's history -> filtered wind (W,3)."""
+        u = self._winds(wind)
         slot = self._count % self.length
         self._hist[np.arange(self.nworld), slot] = u
         self._count += 1
@@ -84,9 +89,7 @@ class DeviceFractionalWindFilter(FractionalWindFilter):
 
     def update(self, wind) -> np.ndarray:
         """FractionalWindFilter.update on the device."""
-        u = np.asarray(wind, dtype=float)
-        if u.shape != (self.nworld, 3):
-            raise ConfigError(f"wind has shape {u.shape}; expected ({self.nworld}, 3)")
+        u = self._winds(wind)
         slot = torch.as_tensor(self._count % self.length, device=self.device)
         self._hist[self._rows, slot] = torch.as_tensor(u, device=self.device)
         self._count += 1

@@ -15,6 +15,7 @@ import numpy as np
 from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, ParticleFilterConfig
+from ..philox import world_sequences
 from ..rewards import posterior_shift
 from .forward import ForwardModel, check_bounds, source_bounds
 
@@ -169,12 +170,7 @@ class ParticleFilter:
 
     # --- updates ---
     def _streams(self, seed) -> list:
-        seeds = np.asarray(seed, dtype=np.int64).reshape(-1)
-        if seeds.size == self.nworld:        # checked first: one world's seed is its own stream's
-            return [np.random.default_rng(int(s)) for s in seeds]
-        if seeds.size != 1:
-            raise ConfigError(f"seed has {seeds.size} entries; give one int or one per world ({self.nworld})")
-        return [np.random.default_rng(q) for q in np.random.SeedSequence(int(seeds[0])).spawn(self.nworld)]
+        return [np.random.default_rng(q) for q in world_sequences(seed, self.nworld)]
 
     def reset(self, worlds=None, seeds=None) -> None:
         """Uniform prior over the bounds for the given worlds (all if None); seeds (W,) (full
