@@ -5,7 +5,7 @@ ln -sfn ../agents gsl_mujoco/agents
 ln -sfn ../models gsl_mujoco/models
 export PYTHONUNBUFFERED=1 MUJOCO_GL=egl OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 # proxsuite installs under cmeel.prefix, found through a .pth file that PYTHONPATH entries do not run
-for d in /tmp/site/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="${PYTHONPATH:-}:$d"; done
+for d in "${SITE:-/tmp/site}"/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="${PYTHONPATH:-}:$d"; done
 G="python3 -m gsl_mujoco.cli"
 # start_log NAME: mkdir $OUT and open its log $OUT/NAME (as $LOG) with the card's name and memory
 start_log() {
@@ -13,3 +13,5 @@ start_log() {
   LOG="$OUT/$1"
   { nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null || echo "no GPU"; } | tee "$LOG"
 }
+# step NAME SECONDS CMD...: run CMD under a time limit into $LOG, its exit status in $RC and the log
+step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; RC=$?; echo "$name rc $RC" >> "$LOG"; }

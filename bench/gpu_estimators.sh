@@ -6,19 +6,10 @@
 # plume_sor_chunks.json under $OUT (default bench/results/gpu), with run.log.
 set -u
 OUT=${OUT:-bench/results/gpu}
-mkdir -p /tmp/site2 "$OUT"
-if [ ! -d /tmp/site2/warp ]; then
-  cat /tmp/stage/warp.xz.00 .whl-all/warp.xz.01 > /tmp/w.tar.xz || exit 3
-  python3 -c "import tarfile; tarfile.open('/tmp/w.tar.xz', 'r:xz').extractall('/tmp/site2')" || exit 3
-fi
-ln -sfn ../agents gsl_mujoco/agents
-ln -sfn ../models gsl_mujoco/models
-export PYTHONPATH=/tmp/site2:$PWD PYTHONUNBUFFERED=1 OMP_NUM_THREADS=2
-G="python3 -m gsl_mujoco.cli"
-LOG="$OUT/run.log"
-step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; echo "$name rc $?" >> "$LOG"; }
-{ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
-  python3 -c "import torch, numpy, warp; print('torch', torch.__version__, 'numpy', numpy.__version__, 'warp', warp.__version__)"; } > "$LOG" 2>&1
+export OMP_NUM_THREADS=2
+. "$(dirname "$0")/lean_env.sh" || exit 3
+start_log run.log
+python3 -c "import torch, numpy, warp; print('torch', torch.__version__, 'numpy', numpy.__version__, 'warp', warp.__version__)" >> "$LOG" 2>&1
 step estimation 170 $G bench estimation --device cuda --forward-backend warp --worlds "${ESTIMATION_WORLDS:-16,128,1024,4096}" \
   --repeats 5 --json "$OUT/estimation_warp.json"
 step tests 120 python3 -m pytest -q -p no:cacheprovider tests/test_estimators_devices.py tests/test_plume_devices.py

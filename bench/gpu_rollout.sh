@@ -14,7 +14,6 @@ OUT=${OUT:-bench/results/gpu}
 export OMP_NUM_THREADS=2
 . "$(dirname "$0")/gpu_env.sh"
 start_log run.log
-step() { local name=$1; shift; date +%T >> "$LOG"; timeout "$@" >> "$LOG" 2>&1; RC=$?; echo "$name rc $RC" >> "$LOG"; }
 ROLL=(bench rollout --device cuda --drones-per-plume 1 --workers '')
 step warp 300 $G "${ROLL[@]}" --forward-backend warp --nworld "${ROLLOUT_WORLDS:-16,128,512}" --steps 20 --warmup 200 --compare 16 \
   --json "$OUT/rollout_warp.json"

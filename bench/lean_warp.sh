@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Warp alone, for GPU calls that need no MuJoCo, dm_control or ProxSuite (the estimators' and the
-# plume's benchmarks and device tests, bench/gpu_estimators.sh): joins the warp wheel that
-# ../shared/hooks/device-wheels split over .whl1-4, drops its examples and tests, and packs it with
-# xz into two parts under 64 MiB with the working tree: .whl5 (first call) and .whl-all (second).
-# Two calls instead of four. Both folders are in .git/info/exclude.
+# Warp alone, for GPU calls that need no dm_control, gymnasium or MuJoCo Warp: joins the warp wheel
+# that ../shared/hooks/device-wheels split over .whl1-4, drops its examples and tests, and packs it
+# with xz into two parts under 64 MiB with the working tree: .whl5 (first call) and .whl-all (second,
+# bench/gpu_estimators.sh: the estimators' and the plume's benchmarks and device tests). A third
+# call carries .whl-mj, the mujoco, mujoco_core and proxsuite wheels, for the closed loop with the
+# kinematic vehicle (bench/gpu_lean_rollout.sh). The folders are in .git/info/exclude.
 set -eu
 cd "$(dirname "$0")/.."
 tmp=$(mktemp -d)
@@ -13,5 +14,6 @@ mkdir "$tmp/site" && (cd "$tmp/site" && unzip -q ../warp.whl && rm -rf warp/exam
 mkdir -p .whl5 .whl-all && rm -f .whl5/warp.xz.* .whl-all/warp.xz.*
 split -b 52000000 -d "$tmp/warp.tar.xz" "$tmp/warp.xz."
 mv "$tmp/warp.xz.00" .whl5/ && mv "$tmp/warp.xz.01" .whl-all/
+rm -rf .whl-mj && mkdir .whl-mj && cp .whl1/mujoco_core-*.whl .whl3/mujoco-*.whl .whl4/proxsuite-*.whl .whl-mj/
 rm -rf "$tmp"
 ls -la .whl5 .whl-all
