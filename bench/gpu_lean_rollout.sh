@@ -1,19 +1,27 @@
 #!/usr/bin/env bash
-# Issue 5's headline on a GPU by the lean path (bench/lean_warp.sh), as call 3 after the two of
-# bench/gpu_estimators.sh on the same warm machine: carries .whl-mj (mujoco, mujoco_core, proxsuite)
-# and runs `OUT=$OUT bash bench/gpu_lean_rollout.sh`. The closed loop of the paper's setting with
-# the kinematic vehicle and the estimators on the card (rollout_warp.json: agent steps/s, each
-# block's share, memory per world, batched vs 16 separate worlds), then the numpy backend's
-# (rollout_numpy.json) and the shared plumes' (rollout_warp_8x.json). Knob: ROLLOUT_WORLDS.
+# Issue 5's headline on a GPU by the lean path (bench/lean_warp.sh), after the two calls of
+# bench/gpu_estimators.sh on the same warm machine: carries .whl-mj (mujoco, mujoco_core, proxsuite,
+# gymnasium and its two dependencies) and runs `OUT=$OUT bash bench/gpu_lean_rollout.sh`.
+# Steps (STEPS, a space list, default all, in this order):
+#   warp     the closed loop of the paper's setting, kinematic vehicle, estimators on the card
+#            (rollout_warp.json: agent steps/s, each block's share, memory per world, batched vs 16
+#            separate worlds); knob ROLLOUT_WORLDS
+#   shared   the same with 8 drones per plume world (rollout_warp_8x.json)
+#   workers  the vector env's plume worlds (WORLDS, default 1024) over WORKERS processes
+#            (rollout_workers.json)
 set -u
 OUT=${OUT:-bench/results/gpu}
+STEPS=${STEPS:-warp shared workers}
 export OMP_NUM_THREADS=2
 . "$(dirname "$0")/lean_env.sh" || exit 3
 start_log rollout.log
-ROLL=(bench rollout --device cuda --workers '' --steps 20 --warmup 200)
-step warp 300 $G "${ROLL[@]}" --drones-per-plume 1 --forward-backend warp --nworld "${ROLLOUT_WORLDS:-16,128,1024}" \
-  --compare 16 --json "$OUT/rollout_warp.json"
-step numpy 120 $G "${ROLL[@]}" --drones-per-plume 1 --nworld 128 --compare 0 --json "$OUT/rollout_numpy.json"
-step shared 120 $G "${ROLL[@]}" --drones-per-plume 8 --forward-backend warp --nworld 16,128 --compare 0 \
-  --json "$OUT/rollout_warp_8x.json"
+ROLL=(bench rollout --device cuda --steps 20 --warmup 200 --forward-backend warp)
+for s in $STEPS; do case $s in
+  warp) step warp 270 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${ROLLOUT_WORLDS:-16,128,1024}" --compare 16 \
+          --workers '' --json "$OUT/rollout_warp.json" ;;
+  shared) step shared 120 $G "${ROLL[@]}" --drones-per-plume 8 --nworld 16,128 --compare 0 --workers '' \
+          --json "$OUT/rollout_warp_8x.json" ;;
+  workers) step workers 300 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${WORLDS:-1024}" --steps 20 --compare 0 \
+          --workers "${WORKERS:-4,8}" --json "$OUT/rollout_workers.json" ;;
+esac; done
 tail -c 6000 "$LOG"

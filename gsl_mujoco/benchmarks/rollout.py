@@ -119,22 +119,24 @@ def separate_vs_batched(args, n: int) -> dict:
 
 
 def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
-    """Agent steps/s of GSLVectorEnv with its plume worlds split over 1, 2, ... processes (on CUDA
-    each process drives the card with its own context; the autonomy runs on its host core)."""
+    """Closed-loop agent steps/s of GSLVectorEnv with its plume worlds split over 1, 2, ...
+    processes (on CUDA each process drives the card with its own context; the autonomy runs on its
+    host core), the policy's forward pass in the parent as in training."""
     from gsl_mujoco.envs.vector import GSLVectorEnv
 
     out = []
     for workers in counts:
         env = GSLVectorEnv(f"stage{args.stage}", num_plumes=plumes, drones_per_plume=dpp, vehicle=args.vehicle,
                            device=args.device, seed=0, workers=workers, **mission_kwargs(args))
-        env.reset(seed=0)
+        act = policy_forward("cuda" if args.device.startswith("cuda") else "cpu", env.num_envs)
+        obs = env.reset(seed=0)[0]
         rng = np.random.default_rng(0)
         for _ in range(args.warmup):
-            env.step(rng.uniform(-1, 1, (env.num_envs, 3)))
+            obs = env.step(rng.uniform(-1, 1, (env.num_envs, 3)))[0]
         tracking = 0
         t0 = time.perf_counter()
         for _ in range(args.steps):
-            info = env.step(rng.uniform(-1, 1, (env.num_envs, 3)))[4]
+            obs, _, _, _, info = env.step(act(obs))
             tracking += int(np.sum(info["learn_mask"]))
         out.append({"workers": workers, "plume_worlds": plumes, "drones_per_plume": dpp,
                     "agent_steps_per_s": args.steps * env.num_envs / (time.perf_counter() - t0),
