@@ -1,0 +1,30 @@
+"""Every Warp module that a GPU run launches on CUDA compiles for the H100/H200's sm_90 with NVRTC,
+which Warp's wheel carries: a CUDA-only compile error shows here, on a machine without a GPU (the
+CPU tests compile the same kernels with Clang). The native modules (`forward_native`, `w1_native`)
+are CPU-only by design and not listed."""
+import importlib
+
+import pytest
+import warp as wp
+
+from gsl_mujoco.warp_util import init_warp
+
+init_warp()
+pytestmark = pytest.mark.skipif(90 not in wp.get_cuda_supported_archs(), reason="NVRTC cannot target sm_90 here")
+
+CUDA_MODULES = [
+    "gsl_mujoco.plume.wind_kernels",          # the fluid step (also replayed as a CUDA graph)
+    "gsl_mujoco.plume.puffs",                 # the puffs and their concentration
+    "gsl_mujoco.plume.world",                 # wind sampled at the drones
+    "gsl_mujoco.estimation.forward_kernels",  # the estimators' forward model and fused MLE scores
+    "gsl_mujoco.estimation.mle_device",       # the MLE's search on the card
+    "gsl_mujoco.philox",                      # the per-world random streams
+    "gsl_mujoco.vehicle.mjwarp_backend",      # the quadrotors under MuJoCo Warp
+]
+
+
+@pytest.mark.parametrize("name", CUDA_MODULES)
+def test_module_compiles_for_sm90(name, tmp_path):
+    module = importlib.import_module(name)
+    wp.compile_aot_module(module, arch=90, module_dir=str(tmp_path))
+    assert list(tmp_path.glob("*.sm90.cubin")) or list(tmp_path.glob("*.ptx")), f"{name}: no CUDA binary written"
