@@ -1,4 +1,6 @@
 """The gsl command: every subcommand is found, parses its options and explains bad input."""
+import json
+
 import pytest
 
 from gsl_mujoco import cli
@@ -84,6 +86,28 @@ def test_bench_rollout_plume_grid_reaches_the_mission(capsys):
     assert Mission("stage1", nplume=2, **rollout.mission_kwargs(args)).plume.wind.shape == (2, 8, 4, 4)
     assert cli.main(["bench", "rollout", "--plume-grid", "16,8", "--workers", ""]) == 2
     assert "--plume-grid [16, 8]: give three cell counts NX,NY,NZ" in capsys.readouterr().err
+
+
+def test_bench_rollout_cut_short_keeps_its_finished_runs(tmp_path, monkeypatch):
+    """A run that dies after its timed runs (here in the batched-vs-separate comparison) leaves
+    them in --json, marked partial; a finished one is written whole, without the mark."""
+    from gsl_mujoco.benchmarks import rollout
+
+    out = tmp_path / "rollout.json"
+    argv = ["bench", "rollout", "--nworld", "1,2", "--drones-per-plume", "1", "--steps", "1", "--warmup", "0",
+            "--plume-grid", "8,4,4", "--workers", "", "--json", str(out)]
+
+    def lost_machine(args, n):
+        raise RuntimeError("the machine was taken back")
+
+    monkeypatch.setattr(rollout, "separate_vs_batched", lost_machine)
+    with pytest.raises(RuntimeError, match="taken back"):
+        cli.main(argv + ["--compare", "2"])
+    partial = json.loads(out.read_text())
+    assert partial["partial"] is True and [r["plume_worlds"] for r in partial["runs"]] == [1, 2]
+    assert "cpus" in partial["host"]
+    assert cli.main(argv + ["--compare", "0"]) == 0
+    assert "partial" not in json.loads(out.read_text())
 
 
 @pytest.mark.parametrize("backend", ["numpy", "warp"])

@@ -154,6 +154,7 @@ def run(args) -> dict:
     from ._common import run_mission
 
     check_int("hotspots", args.hotspots, 0)
+    save_partial = getattr(args, "save_partial", lambda partial: None)    # set by `gsl bench`
     device = resolve_device(args.device)
     kw = mission_kwargs(args)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
@@ -172,9 +173,11 @@ def run(args) -> dict:
             if used is not None and before is not None:
                 res["device_bytes_per_plume_world"] = (used - before) / n
             out["runs"].append(res)
+            save_partial(out)
             del m
     if args.compare:
         out["batched_vs_separate"] = separate_vs_batched(args, args.compare)
+        save_partial(out)
     if args.workers:
         plumes = max(args.nworld)
         out["workers"] = [row for dpp in args.drones_per_plume

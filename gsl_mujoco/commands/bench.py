@@ -55,15 +55,24 @@ def cpu_info(path: Path = Path("/proc/cpuinfo")) -> dict:
     return {"cpu_model": fields.get("model name"), "simd": simd}
 
 
+def write_atomically(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text + "\n")
+    tmp.replace(path)
+
+
 def run(args) -> int:
+    # A benchmark of several runs hands each partial result to args.save_partial, so that a run cut
+    # short (a time limit, a lost GPU machine) keeps what it measured in --json, marked "partial".
+    host = machine_info()
+    args.save_partial = lambda partial: args.json is not None and write_atomically(
+        args.json, json.dumps({"host": host, **partial, "partial": True}, indent=2, sort_keys=True))
     result = args._bench(args)
-    result.setdefault("host", machine_info())
+    result.setdefault("host", host)
     text = json.dumps(result, indent=2, sort_keys=True)
     print(text)
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.json.with_suffix(args.json.suffix + ".tmp")
-        tmp.write_text(text + "\n")
-        tmp.replace(args.json)
+        write_atomically(args.json, text)
         print(f"wrote {args.json}", file=sys.stderr)
     return 0
