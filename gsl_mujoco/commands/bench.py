@@ -55,24 +55,20 @@ def cpu_info(path: Path = Path("/proc/cpuinfo")) -> dict:
     return {"cpu_model": fields.get("model name"), "simd": simd}
 
 
-def write_atomically(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text + "\n")
-    tmp.replace(path)
-
-
 def run(args) -> int:
+    from gsl_mujoco.agents.train import atomic_write_json
+
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
     # A benchmark of several runs hands each partial result to args.save_partial, so that a run cut
     # short (a time limit, a lost GPU machine) keeps what it measured in --json, marked "partial".
     host = machine_info()
-    args.save_partial = lambda partial: args.json is not None and write_atomically(
-        args.json, json.dumps({"host": host, **partial, "partial": True}, indent=2, sort_keys=True))
+    args.save_partial = lambda partial: args.json is not None and atomic_write_json(
+        args.json, {"host": host, **partial, "partial": True})
     result = args._bench(args)
     result.setdefault("host", host)
-    text = json.dumps(result, indent=2, sort_keys=True)
-    print(text)
+    print(json.dumps(result, indent=2, sort_keys=True))
     if args.json is not None:
-        write_atomically(args.json, text)
+        atomic_write_json(args.json, result)
         print(f"wrote {args.json}", file=sys.stderr)
     return 0
