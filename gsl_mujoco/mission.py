@@ -14,6 +14,12 @@ Two ways to run:
   and wind), which truncates the episodes then in flight (time-outs bootstrap, so SAC loses nothing).
 - ``autoreset=False`` (evaluation): one episode per drone from a fresh plume; ended drones are
   frozen (their actions ignored, nothing more recorded) until ``all_done``.
+
+``overlap_plume`` starts the plume's next step right after this step's sensor reads
+(PlumeWorld.step_async), so that it runs while the host does the autonomy, the rewards and the
+respawns, which read the plume as the sensor saw it; the results are the same bit for bit. By
+default it is on where the step has somewhere to run: a GPU, or a CPU process with more than one core
+(worker processes have one each).
 """
 from __future__ import annotations
 
@@ -23,7 +29,7 @@ from .autonomy import AutonomyConfig, Onboard
 from .config import ConfigError, PlumeConfig, RewardConfig, TaskConfig, stage_config
 from .config._validate import check_int
 from .config.overrides import apply_overrides
-from .plume.world import PlumeWorld
+from .plume.world import PlumeWorld, cpu_threads
 from .rewards import step_reward
 from .scene import build_model, sample_episode, sample_spawn
 from .sensing import Sensor
@@ -42,7 +48,7 @@ class Mission:
                  seeds=None, autoreset: bool = True, plume_period: int | None = None,
                  plume_cfg: PlumeConfig | None = None, autonomy_cfg: AutonomyConfig | None = None,
                  reward_cfg: RewardConfig | None = None, model=None, profile: bool = False,
-                 autonomy_overrides: dict | None = None):
+                 autonomy_overrides: dict | None = None, overlap_plume: bool | None = None):
         check_int("nplume", nplume, 1)
         check_int("drones_per_plume", drones_per_plume, 1)
         task = stage if isinstance(stage, TaskConfig) else stage_config(stage)
@@ -80,6 +86,10 @@ class Mission:
         self.outcome = np.full(W, "", dtype=object)
         self.plume_steps = 0
         self.obs = np.zeros((W, 15), np.float32)
+        if overlap_plume is None:
+            overlap_plume = self.plume.device != "cpu" or cpu_threads() > 1
+        self.overlap_plume = bool(overlap_plume)
+        self.wind = np.zeros((W, 3))                    # the wind at each drone now [m/s]
 
     # --- geometry helpers ---
     def _per_plume(self, x: np.ndarray) -> np.ndarray:
@@ -115,6 +125,7 @@ class Mission:
         self.outcome[:] = ""
         idx = np.arange(self.nworld)
         self._start(idx, np.stack([self._spawn(i) for i in idx]))
+        self._start_plume_step()
         return self.obs.copy()
 
     def reseed(self, seed: int = 0, seeds=None) -> None:
@@ -174,7 +185,14 @@ class Mission:
         self.steps[idx] = 0
         r = self.vehicle.position
         y = self.sensor.measure(self.concentration_at_drones(r))
-        self.obs[idx] = self.onboard.initial_state(r, self.wind_at_drones(r), y)[idx]
+        wind = self.wind_at_drones(r)
+        self.wind[idx] = wind[idx]
+        self.obs[idx] = self.onboard.initial_state(r, wind, y)[idx]
+
+    def _start_plume_step(self) -> None:
+        """With overlap_plume, launch the plume's next step now (the present stays readable)."""
+        if self.overlap_plume and not self.plume.in_flight:
+            self.plume.step_async()
 
     def step(self, actions) -> tuple:
         """One control step of every drone: (obs, reward, terminated, truncated, info), arrays over W."""
@@ -190,14 +208,18 @@ class Mission:
         u_cmd = np.where(live[:, None], u_safe, 0.0)
         t = self.timer
         with t("vehicle"):
-            r = self.vehicle.step(u_cmd, self.wind_at_drones(r_prev))
+            r = self.vehicle.step(u_cmd, self.wind)
         with t("plume"):
-            self.plume.step()
+            if self.plume.in_flight:                     # overlap_plume: started after the last reads
+                self.plume.finish()
+            else:
+                self.plume.step()
         self.plume_steps += 1
         self.steps[live] += 1
         with t("sensor"):
             y = self.sensor.measure(self.concentration_at_drones(r))
-            wind = self.wind_at_drones(r)
+            self.wind = wind = self.wind_at_drones(r)
+        self._start_plume_step()
         obs = self.onboard.perceive(r, wind, y, active=live)
 
         # episode rules (paper IV-F, V-A)
@@ -246,6 +268,7 @@ class Mission:
             idx = np.flatnonzero(ended)
             if idx.size:
                 self._start(idx, np.stack([self._spawn(i) for i in idx]))
+            self._start_plume_step()
         else:
             self.done |= ended
             self.outcome[ended] = outcome[ended]

@@ -87,7 +87,7 @@ def _add_geom(scene, gtype, size, pos, rgba) -> bool:
 
 def _add_puffs(scene, task, max_puffs: int) -> int:
     """Draw a subsample of the active puffs; returns how many were drawn."""
-    snap = task.plume.puffs.snapshot(0)
+    snap = task.plume.puff_snapshot(0)
     n = len(snap["mass"])
     if n == 0:
         return 0

@@ -80,10 +80,14 @@ def test_bench_host_names_the_cpu_and_its_vector_extension(tmp_path):
 
 def test_bench_rollout_plume_grid_reaches_the_mission(capsys):
     from gsl_mujoco.benchmarks import rollout
+    from gsl_mujoco.config import PlumeConfig
     from gsl_mujoco.mission import Mission
 
     args = cli.build_parser().parse_args(["bench", "rollout", "--plume-grid", "8,4,4"])
     assert Mission("stage1", nplume=2, **rollout.mission_kwargs(args)).plume.wind.shape == (2, 8, 4, 4)
+    for choice, on in (("on", True), ("off", False)):
+        args = cli.build_parser().parse_args(["bench", "rollout", "--overlap-plume", choice])
+        assert Mission("stage1", plume_cfg=PlumeConfig(grid=(8, 4, 4)), **rollout.mission_kwargs(args)).overlap_plume == on
     assert cli.main(["bench", "rollout", "--plume-grid", "16,8", "--workers", ""]) == 2
     assert "--plume-grid [16, 8]: give three cell counts NX,NY,NZ" in capsys.readouterr().err
 
@@ -106,8 +110,10 @@ def test_bench_rollout_cut_short_keeps_its_finished_runs(tmp_path, monkeypatch):
     partial = json.loads(out.read_text())
     assert partial["partial"] is True and [r["plume_worlds"] for r in partial["runs"]] == [1, 2]
     assert "cpus" in partial["host"]
-    assert cli.main(argv + ["--compare", "0"]) == 0
-    assert "partial" not in json.loads(out.read_text())
+    assert cli.main(argv + ["--compare", "0", "--overlap-compare", "2"]) == 0
+    whole = json.loads(out.read_text())
+    assert "partial" not in whole and whole["overlap"][0]["plume_worlds"] == 2
+    assert len(whole["overlap"][0]["on_agent_steps_per_s"]) == 2
 
 
 @pytest.mark.parametrize("backend", ["numpy", "warp"])

@@ -86,6 +86,28 @@ def test_a_world_of_a_batched_mission_replays_alone_from_its_seed_sequence_child
     np.testing.assert_array_equal(again, batched)
 
 
+def test_overlapping_the_plume_step_changes_nothing_bit_for_bit():
+    """overlap_plume starts the plume's next step before the autonomy, the rewards and the respawns
+    (Stage 3: the source drifts), which must still read the plume the sensor saw: episodes that end,
+    respawns and a plume re-sampling mid-run give the same outputs as the plain order."""
+    actions = np.random.default_rng(4).uniform(-1, 1, size=(70, 4, 3))
+    task = stage_config("stage3").replace(search_steps=25, tracking_steps=20, plume_warmup_steps=60)
+    runs = []
+    for overlap in (False, True):
+        m = Mission(task, nplume=2, drones_per_plume=2, seed=7, plume_period=45, plume_cfg=FAST_PLUME,
+                    overlap_plume=overlap)
+        out = [m.reset()]
+        for a in actions:
+            obs, reward, terminated, truncated, info = m.step(a)
+            out += [obs, reward, terminated, truncated, info["final_obs"], info["theta_hat"], m.source]
+        assert m.plume.in_flight == overlap
+        runs.append(out)
+    ended = sum(np.sum(x) for x in runs[0][3::7]) + sum(np.sum(x) for x in runs[0][4::7])
+    assert ended >= 8                                  # time-outs, respawns and the re-sampling at step 45
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_shared_plume_gives_every_drone_the_same_gas_and_source():
     m = Mission("stage1", nplume=2, drones_per_plume=3, seed=4, autoreset=False, plume_cfg=FAST_PLUME)
     m.reset()

@@ -30,7 +30,7 @@ def test_frames_are_not_blank(env):
 
 
 def test_plume_is_drawn_in_a_region(env):
-    assert env.task.plume.puffs.snapshot(0)["mass"].size > 10
+    assert env.task.plume.puff_snapshot(0)["mass"].size > 10
     with_puffs = render_frame(env, "top", W, H).astype(int)
     without = render_frame(env, "top", W, H, plume=False).astype(int)
     changed = np.abs(with_puffs - without).sum(axis=2) > 0

@@ -62,6 +62,35 @@ def test_graph_replay_on_the_cpu_equals_eager_steps_with_any_number_of_threads()
         PlumeWorld(PlumeConfig(**SMALL), 2).wind.worlds(1, 1)
 
 
+def test_step_async_reads_the_present_until_finish_then_equals_step_bit_for_bit():
+    """While a step_async() is in flight the queries see the state from before it (wind, gas, the
+    drifting source); after finish() the state is step()'s exactly; reset() waits for it."""
+    kw = dict(source_drift=True, drift_sigma=0.5)
+    (_, ahead), (_, plain) = make(nworld=3, **kw), make(nworld=3, **kw)
+    probe = np.random.default_rng(0).uniform([10, 12, 0], [30, 20, 5], size=(3, 9, 3))
+    read = lambda w: (w.concentration(probe), w.wind_at(probe), w.source)
+    for _ in range(30):
+        ahead.step()
+        plain.step()
+    for k in range(8):
+        before = read(plain)
+        ahead.step_async()
+        assert ahead.in_flight and ahead.steps == plain.steps
+        for a, b in zip(read(ahead), before):
+            np.testing.assert_array_equal(a, b)
+        plain.step()
+        ahead.finish()
+        assert not ahead.in_flight
+        after = read(plain)
+        assert not np.array_equal(after[0], before[0]) and not np.array_equal(after[2], before[2])
+        for a, b in zip(read(ahead), after):
+            np.testing.assert_array_equal(a, b)
+    ahead.step_async()
+    ahead.reset([1, 2, 3], np.tile([10.0, 16.0, 2.0], (3, 1)), np.zeros((3, 0, 4)), np.zeros(3, int))
+    assert not ahead.in_flight and ahead.steps == 0
+    np.testing.assert_array_equal(ahead.source, np.tile([10.0, 16.0, 2.0], (3, 1)))
+
+
 def test_wind_at_cell_centres_equals_field():
     cfg, world = make(nworld=2)
     world.step()

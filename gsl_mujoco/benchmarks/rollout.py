@@ -36,6 +36,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--hotspots", type=int, default=0, metavar="N",
                         help="profile the timed steps of each run (cProfile) and list its N functions with the "
                              "most own time (slows the run; 0: off)")
+    parser.add_argument("--overlap-plume", choices=("auto", "on", "off"), default="auto",
+                        help="start the plume's next step before the autonomy (Mission.overlap_plume; auto: on a GPU "
+                             "or with more than one core). The profiled runs sync the device after each block, "
+                             "which undoes it on a GPU: --overlap-compare measures it unprofiled")
+    parser.add_argument("--overlap-compare", type=int, default=0, metavar="N",
+                        help="unprofiled agent steps/s of N plume worlds (each --drones-per-plume) with the overlap "
+                             "off and on, alternated twice (0: skip)")
     parser.add_argument("--workers", type=int_list_or_none, default="1,2",
                         help="process counts to compare on the vector env, with the largest --nworld plume "
                              "worlds and each --drones-per-plume ('' skips)")
@@ -76,7 +83,8 @@ def mission_kwargs(args) -> dict:
     """Mission keywords of the options: the forward model's backend, and the plume's grid if given."""
     from gsl_mujoco.config import ConfigError, PlumeConfig
 
-    kw = {"autonomy_overrides": {"forward.backend": args.forward_backend}}
+    kw = {"autonomy_overrides": {"forward.backend": args.forward_backend},
+          "overlap_plume": {"auto": None, "on": True, "off": False}[getattr(args, "overlap_plume", "auto")]}
     if args.plume_grid:
         if len(args.plume_grid) != 3:
             raise ConfigError(f"--plume-grid {args.plume_grid}: give three cell counts NX,NY,NZ (e.g. 16,8,8)")
@@ -118,6 +126,33 @@ def separate_vs_batched(args, n: int) -> dict:
             "phase1_fraction": tracking}
 
 
+def overlap_comparison(args, n: int, dpp: int, rounds: int = 2) -> dict:
+    """Unprofiled closed loop (policy included) of n plume worlds with Mission.overlap_plume off and
+    on, the two missions stepped in alternate rounds of args.steps (the machine's drift hits both)."""
+    from gsl_mujoco.mission import Mission
+
+    kw = mission_kwargs(args)
+    missions = {name: Mission(f"stage{args.stage}", nplume=n, drones_per_plume=dpp, vehicle=args.vehicle,
+                              device=args.device, seed=0, **{**kw, "overlap_plume": on})
+                for name, on in (("off", False), ("on", True))}
+    act = policy_forward("cuda" if args.device.startswith("cuda") else "cpu", n * dpp)
+    obs = {}
+    for name, m in missions.items():
+        obs[name] = m.reset()
+        rng = np.random.default_rng(0)
+        for _ in range(args.warmup):
+            obs[name] = m.step(rng.uniform(-1, 1, (m.nworld, 3)))[0]
+    rates = {name: [] for name in missions}
+    for _ in range(rounds):
+        for name, m in missions.items():
+            t0 = time.perf_counter()
+            for _ in range(args.steps):
+                obs[name] = m.step(act(obs[name]))[0]
+            rates[name].append(args.steps * m.nworld / (time.perf_counter() - t0))
+    return {"plume_worlds": n, "drones_per_plume": dpp, "off_agent_steps_per_s": rates["off"],
+            "on_agent_steps_per_s": rates["on"], "speedup": float(np.median(rates["on"]) / np.median(rates["off"]))}
+
+
 def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
     """Closed-loop agent steps/s of GSLVectorEnv with its plume worlds split over 1, 2, ...
     processes (on CUDA each process drives the card with its own context; the autonomy runs on its
@@ -154,11 +189,12 @@ def run(args) -> dict:
     from ._common import run_mission
 
     check_int("hotspots", args.hotspots, 0)
+    check_int("overlap_compare", args.overlap_compare, 0)
     save_partial = getattr(args, "save_partial", lambda partial: None)    # set by `gsl bench`
     device = resolve_device(args.device)
     kw = mission_kwargs(args)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
-           "forward_backend": args.forward_backend, "runs": [],
+           "forward_backend": args.forward_backend, "overlap_plume": args.overlap_plume, "runs": [],
            "plume_grid": list(kw.get("plume_cfg", PlumeConfig()).grid)}
     for dpp in args.drones_per_plume:
         for n in args.nworld:
@@ -175,6 +211,11 @@ def run(args) -> dict:
             out["runs"].append(res)
             save_partial(out)
             del m
+    if args.overlap_compare:
+        out["overlap"] = []
+        for dpp in args.drones_per_plume:
+            out["overlap"].append(overlap_comparison(args, args.overlap_compare, dpp))
+            save_partial(out)
     if args.compare:
         out["batched_vs_separate"] = separate_vs_batched(args, args.compare)
         save_partial(out)

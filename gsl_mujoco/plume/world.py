@@ -3,12 +3,17 @@
 One control step (cfg.control_dt): the source drifts (Stage 3 only), the puffs move in the current
 wind and are released on schedule from where the source is at their release time, then the wind
 takes cfg.fluid_substeps fluid steps. Everything per step stays on the Warp device.
+
+The drones never change the gas, so a caller may start the next step before it is done reading the
+present one: step_async() keeps a copy of what the queries read (wind, puffs, source), starts the
+step (a worker thread on the CPU, a stream of its own on a GPU) and returns; queries read the copy
+until finish(). The results are those of step(), bit for bit.
 """
 from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 import warp as wp
@@ -126,6 +131,10 @@ class PlumeWorld:
         self._shares = [(int(b[0]), int(b[-1]) + 1)                     # world ranges, one per thread
                         for b in np.array_split(np.arange(self.nworld), n)]
         self._pool = ThreadPoolExecutor(n - 1, thread_name_prefix="plume") if n > 1 else None
+        self._kept = None                  # the state queries read while a step is in flight
+        self._in_flight = None             # the step_async() not yet finished: a Future or a stream
+        self._overlap_worker = None        # CPU: the thread that runs it
+        self._overlap_stream = None        # GPU: the stream it runs on
 
     def reset(self, seeds, sources, obstacles, counts, mean_speed=None, direction=None) -> None:
         """New episode: seeds int (nworld,), sources (nworld,3) [m] inside the domain and outside every
@@ -142,6 +151,7 @@ class PlumeWorld:
             self.cfg.check_source(tuple(src[w]), f"sources[{w}]")
             check_obstacles(obs[w, :int(cnt[w])], self.cfg.domain, source=tuple(src[w]),
                             field_name=f"obstacles[{w}]")
+        self.finish()
         self.wind.reset(seeds, obs, cnt, mean_speed=mean_speed, direction=direction)
         self.drift.reset(seeds, src, self.wind.obstacles, self.wind.obstacle_counts)
         self.puffs.reset(seeds, self.drift.position)
@@ -150,6 +160,54 @@ class PlumeWorld:
 
     def step(self) -> None:
         """Advance every world by one control step cfg.control_dt."""
+        self.finish()
+        self._advance()
+
+    def step_async(self) -> None:
+        """Start step() and return before it is done; until finish(), concentration(), wind_at() and
+        source read a copy of the state from before the step. The step that first builds the fluid
+        graphs runs at once (a CPU capture records every launch of the process)."""
+        self.finish()
+        self._kept = self._kept or _KeptState(self)
+        self._kept.take(self)
+        if self._graphs is None:
+            self._advance()
+            self._in_flight = Future()
+            self._in_flight.set_result(None)
+        elif self.device == "cpu":
+            self._overlap_worker = self._overlap_worker or ThreadPoolExecutor(1, thread_name_prefix="plume-step")
+            self._in_flight = self._overlap_worker.submit(self._advance)
+        else:
+            stream = self._step_stream()
+            stream.wait_stream(wp.get_stream(self.device))        # after the copies and the reads so far
+            with wp.ScopedStream(stream, sync_enter=False):
+                self._advance()
+            self._in_flight = stream
+
+    def finish(self) -> None:
+        """Wait for the step started by step_async() (nothing if none); queries read its result after."""
+        flight, self._in_flight = self._in_flight, None
+        if flight is None:
+            return
+        if isinstance(flight, wp.Stream):
+            wp.get_stream(self.device).wait_stream(flight)        # the device waits, not the host
+        else:
+            flight.result()
+
+    @property
+    def in_flight(self) -> bool:
+        """Whether a step_async() is not finished yet."""
+        return self._in_flight is not None
+
+    def _step_stream(self) -> wp.Stream:
+        """A non-blocking CUDA stream (torch's kind), so that the step waits for nothing queued on the
+        legacy default stream, where torch's kernels go."""
+        if self._overlap_stream is None:
+            import torch
+            self._overlap_stream = wp.stream_from_torch(torch.cuda.Stream(device=self.device))
+        return self._overlap_stream
+
+    def _advance(self) -> None:
         cfg = self.cfg
         moving = cfg.source_drift
         if moving:
@@ -176,30 +234,54 @@ class PlumeWorld:
 
     def concentration(self, points) -> np.ndarray:
         """C at points (nworld,P,3) -> (nworld,P) [kg/m^3], Eq. (puff_conc_final)."""
-        return self.puffs.concentration(points)
+        return (self._kept.puffs if self.in_flight else self.puffs).concentration(points)
 
     def wind_at(self, points) -> np.ndarray:
         """Trilinear wind u at points (nworld,P,3) -> (nworld,P,3) [m/s]."""
+        velocity = self._kept.velocity if self.in_flight else self.wind.velocity
         pts = self._buffers.points(points)
         out = self._buffers.get("wind", pts.shape[1], wp.vec3)
-        wp.launch(_wind_at_kernel, dim=pts.shape, device=self.device,
-                  inputs=[self.wind.velocity, self.wind.h, pts, out])
+        wp.launch(_wind_at_kernel, dim=pts.shape, device=self.device, inputs=[velocity, self.wind.h, pts, out])
         return out.numpy().astype(np.float64)
+
+    def puff_snapshot(self, world: int = 0) -> dict:
+        """PuffSet.snapshot of the puffs now (the copy while a step is in flight)."""
+        return (self._kept.puffs if self.in_flight else self.puffs).snapshot(world)
 
     @property
     def source(self) -> np.ndarray:
         """Where each world's source is now, (nworld,3) [m]."""
-        return self.drift.numpy()
+        return self._kept.source.copy() if self.in_flight else self.drift.numpy()
 
     @property
     def time(self) -> float:
         """Seconds since reset: integer step count times control_dt."""
-        return self._steps * self.cfg.control_dt
+        return self.steps * self.cfg.control_dt
 
     @property
     def steps(self) -> int:
-        return self._steps
+        """Control steps since reset (not counting one in flight)."""
+        return self._kept.steps if self.in_flight else self._steps
 
     @property
     def seeds(self) -> np.ndarray:
         return self._seeds.copy()
+
+
+class _KeptState:
+    """A copy of what the queries read (wind velocity, puffs, source), taken by step_async()."""
+
+    PUFF_ARRAYS = ("pos", "age", "active", "mass")
+
+    def __init__(self, world: PlumeWorld):
+        self.velocity = wp.empty_like(world.wind.velocity)
+        self.puffs = PuffSet(world.cfg, world.nworld, world.device)
+        self.source = None
+        self.steps = 0
+
+    def take(self, world: PlumeWorld) -> None:
+        wp.copy(self.velocity, world.wind.velocity)
+        for name in self.PUFF_ARRAYS:
+            wp.copy(getattr(self.puffs, name), getattr(world.puffs, name))
+        self.source = world.drift.numpy()
+        self.steps = world.steps
