@@ -11,6 +11,10 @@
 #   shared   the same with 8 drones per plume world (rollout_warp_8x.json)
 #   workers  the vector env's plume worlds (WORLDS, default 1024) over WORKERS processes
 #            (rollout_workers.json)
+#   mtests   the CUDA Mission tests (the plume's step overlapped changes nothing)
+#   overlap  the paper's setting at ROLLOUT_WORLDS (default 1024) profiled, then unprofiled with the
+#            plume's step overlapped and not (OVERLAP_WORLDS, default 1024), and batched vs 16
+#            separate worlds (rollout_overlap.json)
 set -u
 OUT=${OUT:-bench/results/gpu}
 STEPS=${STEPS:-warp hotspots shared workers}
@@ -27,5 +31,8 @@ for s in $STEPS; do case $s in
           --json "$OUT/rollout_warp_8x.json" ;;
   workers) step workers 300 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${WORLDS:-1024}" --compare 0 \
           --workers "${WORKERS:-4,8}" --json "$OUT/rollout_workers.json" ;;
+  mtests) step mtests 120 python3 -m pytest -q -p no:cacheprovider tests/test_mission_devices.py ;;
+  overlap) step overlap 420 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${ROLLOUT_WORLDS:-1024}" --compare 16 \
+          --overlap-compare "${OVERLAP_WORLDS:-1024}" --workers '' --json "$OUT/rollout_overlap.json" ;;
 esac; done
 tail -c 6000 "$LOG"

@@ -1,5 +1,7 @@
 """CPU and CUDA give the same plume, and the CUDA-graph replay equals eager stepping.
 Skipped where no CUDA device exists (CI); run on a GPU machine (see bench/gpu_run.sh)."""
+import dataclasses
+
 import numpy as np
 import pytest
 import warp as wp
@@ -52,3 +54,27 @@ def test_cuda_sor_by_chunks_of_worlds_equals_all_worlds_at_once():
         fields.append((wind.velocity.numpy(), wind.pressure.numpy()))
     np.testing.assert_array_equal(fields[0][0], fields[1][0])
     np.testing.assert_array_equal(fields[0][1], fields[1][1])
+
+
+def test_cuda_step_async_reads_the_present_until_finish_then_equals_step():
+    """On CUDA step_async() runs the step on a stream of its own after the copy it keeps: the reads
+    in flight see the state before it (the drifting source too), and after finish() the state is
+    step()'s, bit for bit."""
+    cfg = dataclasses.replace(CFG, source_drift=True, drift_sigma=0.5)
+    ahead, plain = (PlumeWorld(cfg, 2, "cuda") for _ in range(2))
+    probe = SOURCE[:, None, :] + np.random.default_rng(0).uniform([0, -20, -4], [80, 20, 10], size=(2, 16, 3))
+    read = lambda w: (w.concentration(probe), w.wind_at(probe), w.source)
+    for w in (ahead, plain):
+        w.reset([3, 4], np.repeat(SOURCE, 2, axis=0), np.repeat(OBSTACLES, 2, axis=0), [2, 1], direction=[0.3, 1.0])
+        for _ in range(20):
+            w.step()
+    for _ in range(10):
+        before = read(plain)
+        ahead.step_async()
+        for a, b in zip(read(ahead), before):
+            np.testing.assert_array_equal(a, b)
+        plain.step()
+        ahead.finish()
+        for a, b in zip(read(ahead), read(plain)):
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ahead.wind.velocity.numpy(), plain.wind.velocity.numpy())
