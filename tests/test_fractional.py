@@ -55,6 +55,23 @@ def test_filter_is_the_convolution_with_the_newest_sample_weighted_w0():
         np.testing.assert_allclose(g.update(u[None])[0], u)
 
 
+def test_worlds_reset_at_different_steps_filter_as_if_each_were_alone():
+    """The worlds share the ring's write position; a world reset mid-run renormalises over its own
+    samples only (the warm-up weights), exactly as a fresh one-world filter fed the same winds."""
+    rng = np.random.default_rng(3)
+    batched = FractionalWindFilter(-0.6, 7, nworld=3)
+    alone = [FractionalWindFilter(-0.6, 7, nworld=1) for _ in range(3)]
+    for k in range(30):
+        for w, when in enumerate((None, 4, 11)):
+            if k == when:
+                batched.reset([w])
+                alone[w] = FractionalWindFilter(-0.6, 7, nworld=1)
+        wind = rng.normal(size=(3, 3))
+        out = batched.update(wind)
+        for w in range(3):
+            np.testing.assert_allclose(out[w], alone[w].update(wind[w:w + 1])[0], rtol=1e-13, atol=1e-15)
+
+
 def test_reset_one_world_forgets_its_history():
     f = FractionalWindFilter(-0.5, 6, nworld=2)
     for _ in range(6):

@@ -32,7 +32,9 @@ class FractionalWindFilter:
     """u~_k = (w_bar * u)_k over the last `length` samples of each world; w_0 weighs the newest.
 
     Until `length` samples exist the available ones are used with the first weights renormalised,
-    so the filter of a constant wind is that constant from the first sample on.
+    so the filter of a constant wind is that constant from the first sample on. Every update appends
+    one sample to every world, so all worlds share the ring's write position; a reset world's older
+    slots are zero, which the renormalised weights never reach.
     """
 
     def __init__(self, alpha: float, length: int, nworld: int = 1):
@@ -41,8 +43,12 @@ class FractionalWindFilter:
         check_int("nworld", nworld, 1)
         self.length, self.nworld = int(length), int(nworld)
         self._raw = np.abs(gl_weights(self.alpha, self.length))
+        # row n - 1: the weights of a world with n samples (the first n, renormalised), n = 1 .. length
+        table = np.where(np.arange(self.length)[None, :] <= np.arange(self.length)[:, None], self._raw[None, :], 0.0)
+        self._table = table / table.sum(axis=1, keepdims=True)
         self._hist = np.zeros((self.nworld, self.length, 3))   # ring buffer, slot k % length
         self._count = np.zeros(self.nworld, dtype=np.int64)    # samples seen since reset
+        self._slot = 0                                         # where the next sample goes
         self.filtered = np.zeros((self.nworld, 3))
 
     def reset(self, worlds=None) -> None:
@@ -59,44 +65,44 @@ class FractionalWindFilter:
             raise ConfigError(f"wind has shape {u.shape}; expected ({self.nworld}, 3)")
         return u
 
+    def _advance(self) -> tuple:
+        """Count the new sample: (its slot, the slots newest first (length,), samples per world (W,))."""
+        slot = self._slot
+        self._slot = (slot + 1) % self.length
+        self._count += 1
+        newest_first = (slot - np.arange(self.length)) % self.length
+        return slot, newest_first, np.minimum(self._count, self.length)
+
     def update(self, wind) -> np.ndarray:
         """Append wind (W,3) [m/s] to every world's history -> filtered wind (W,3)."""
         u = self._winds(wind)
-        slot = self._count % self.length
-        self._hist[np.arange(self.nworld), slot] = u
-        self._count += 1
-        n = np.minimum(self._count, self.length)                               # (W,)
-        lag = (slot[:, None] - np.arange(self.length)[None, :]) % self.length  # slot of lag j
-        w = np.where(np.arange(self.length)[None, :] < n[:, None], self._raw[None, :], 0.0)
-        w /= w.sum(axis=1, keepdims=True)
-        hist = np.take_along_axis(self._hist, lag[:, :, None], axis=1)         # newest first
-        self.filtered = np.einsum("wj,wjc->wc", w, hist)
+        slot, newest_first, n = self._advance()
+        self._hist[:, slot] = u
+        self.filtered = np.einsum("wj,wjc->wc", self._table[n - 1], self._hist[:, newest_first])
         return self.filtered.copy()
 
 
 class DeviceFractionalWindFilter(FractionalWindFilter):
     """FractionalWindFilter with the wind histories on a torch device (the forward model's, with its
-    "warp" backend): each update hands over the new winds (W,3) and takes back the filtered ones; the
-    same sums, up to float64 round-off of their order."""
+    "warp" backend): each update hands over the new winds (W,3) and the sample counts in one upload
+    and takes back the filtered winds; the same sums, up to float64 round-off of their order."""
 
     def __init__(self, alpha: float, length: int, nworld: int = 1, device: str = "cpu"):
         super().__init__(alpha, length, nworld)
         self.device = torch.device(device)
         self._hist = torch.zeros((self.nworld, self.length, 3), dtype=torch.float64, device=self.device)
-        self._raw_t = torch.as_tensor(self._raw, device=self.device)
         self._lags = torch.arange(self.length, device=self.device)
-        self._rows = torch.arange(self.nworld, device=self.device)
+        table = torch.where(self._lags[None, :] <= self._lags[:, None],
+                            torch.as_tensor(self._raw, device=self.device)[None, :], 0.0)
+        self._table_t = table / table.sum(dim=1, keepdim=True)
 
     def update(self, wind) -> np.ndarray:
         """FractionalWindFilter.update on the device."""
         u = self._winds(wind)
-        slot = torch.as_tensor(self._count % self.length, device=self.device)
-        self._hist[self._rows, slot] = torch.as_tensor(u, device=self.device)
-        self._count += 1
-        n = torch.as_tensor(np.minimum(self._count, self.length), device=self.device)
-        lag = (slot[:, None] - self._lags[None, :]) % self.length                       # slot of lag j
-        w = torch.where(self._lags[None, :] < n[:, None], self._raw_t[None, :], 0.0)
-        w = w / w.sum(dim=1, keepdim=True)
-        hist = torch.gather(self._hist, 1, lag[:, :, None].expand(-1, -1, 3))           # newest first
-        self.filtered = torch.einsum("wj,wjc->wc", w, hist).cpu().numpy()
+        slot, _, n = self._advance()
+        packed = torch.as_tensor(np.concatenate([u, n[:, None]], axis=1), device=self.device)   # (W,4)
+        self._hist[:, slot] = packed[:, :3]
+        weights = self._table_t[packed[:, 3].long() - 1]
+        newest_first = (slot - self._lags) % self.length
+        self.filtered = torch.einsum("wj,wjc->wc", weights, self._hist[:, newest_first]).cpu().numpy()
         return self.filtered.copy()
