@@ -19,7 +19,8 @@ Two ways to run:
 (PlumeWorld.step_async), so that it runs while the host does the autonomy, the rewards and the
 respawns, which read the plume as the sensor saw it; the results are the same bit for bit. By
 default it is on where the step has somewhere to run: a GPU, or a CPU process with more than one core
-(worker processes have one each).
+(worker processes have one each). ``sor_chunk_worlds`` (GPU): the plume's SOR sweeps a chunk of
+worlds at a time (WindField), the same numbers.
 """
 from __future__ import annotations
 
@@ -48,7 +49,8 @@ class Mission:
                  seeds=None, autoreset: bool = True, plume_period: int | None = None,
                  plume_cfg: PlumeConfig | None = None, autonomy_cfg: AutonomyConfig | None = None,
                  reward_cfg: RewardConfig | None = None, model=None, profile: bool = False,
-                 autonomy_overrides: dict | None = None, overlap_plume: bool | None = None):
+                 autonomy_overrides: dict | None = None, overlap_plume: bool | None = None,
+                 sor_chunk_worlds: int = 0):
         check_int("nplume", nplume, 1)
         check_int("drones_per_plume", drones_per_plume, 1)
         task = stage if isinstance(stage, TaskConfig) else stage_config(stage)
@@ -67,7 +69,7 @@ class Mission:
         self.autonomy_cfg = apply_overrides(
             autonomy_cfg or AutonomyConfig(flight_band=tuple(task.flight_band), v_max=task.v_max),
             autonomy_overrides)
-        self.plume = PlumeWorld(self.plume_cfg, self.nplume, device)
+        self.plume = PlumeWorld(self.plume_cfg, self.nplume, device, sor_chunk_worlds=sor_chunk_worlds)
         # with the warp backend (GPU rollouts) the sensor noise is drawn there too, for all drones at once
         on_device = self.autonomy_cfg.forward.backend == "warp"
         self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=0, device=self.plume.device if on_device else None)

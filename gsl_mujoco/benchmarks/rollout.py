@@ -43,6 +43,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--overlap-compare", type=int, default=0, metavar="N",
                         help="unprofiled agent steps/s of N plume worlds (each --drones-per-plume) with the overlap "
                              "off and on, alternated twice (0: skip)")
+    parser.add_argument("--sor-chunk-worlds", type=int, default=0, metavar="N",
+                        help="GPU: the plume's SOR sweeps N worlds at a time, from the card's L2 (WindField."
+                             "sor_chunk_worlds; 0: all worlds in each launch)")
     parser.add_argument("--workers", type=int_list_or_none, default="1,2",
                         help="process counts to compare on the vector env, with the largest --nworld plume "
                              "worlds and each --drones-per-plume ('' skips)")
@@ -84,7 +87,8 @@ def mission_kwargs(args) -> dict:
     from gsl_mujoco.config import ConfigError, PlumeConfig
 
     kw = {"autonomy_overrides": {"forward.backend": args.forward_backend},
-          "overlap_plume": {"auto": None, "on": True, "off": False}[getattr(args, "overlap_plume", "auto")]}
+          "overlap_plume": {"auto": None, "on": True, "off": False}[getattr(args, "overlap_plume", "auto")],
+          "sor_chunk_worlds": getattr(args, "sor_chunk_worlds", 0)}
     if args.plume_grid:
         if len(args.plume_grid) != 3:
             raise ConfigError(f"--plume-grid {args.plume_grid}: give three cell counts NX,NY,NZ (e.g. 16,8,8)")
@@ -194,7 +198,8 @@ def run(args) -> dict:
     device = resolve_device(args.device)
     kw = mission_kwargs(args)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
-           "forward_backend": args.forward_backend, "overlap_plume": args.overlap_plume, "runs": [],
+           "forward_backend": args.forward_backend, "overlap_plume": args.overlap_plume,
+           "sor_chunk_worlds": args.sor_chunk_worlds, "runs": [],
            "plume_grid": list(kw.get("plume_cfg", PlumeConfig()).grid)}
     for dpp in args.drones_per_plume:
         for n in args.nworld:
