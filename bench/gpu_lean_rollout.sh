@@ -14,14 +14,15 @@
 #   mtests   the CUDA Mission tests (the plume's step overlapped changes nothing)
 #   overlap  the paper's setting at ROLLOUT_WORLDS (default 1024) profiled, then unprofiled with the
 #            plume's step overlapped and not (OVERLAP_WORLDS, default 1024), and batched vs 16
-#            separate worlds (rollout_overlap.json)
+#            separate worlds (rollout_overlap$TAG.json)
 set -u
 OUT=${OUT:-bench/results/gpu}
 STEPS=${STEPS:-warp hotspots shared workers}
 export OMP_NUM_THREADS=2
 . "$(dirname "$0")/lean_env.sh" || exit 3
 start_log rollout.log
-ROLL=(bench rollout --device cuda --steps 20 --warmup 200 --forward-backend warp)
+# ROLL_EXTRA: more rollout options for every step (e.g. --sor-chunk-worlds 32)
+ROLL=(bench rollout --device cuda --steps 20 --warmup 200 --forward-backend warp ${ROLL_EXTRA:-})
 for s in $STEPS; do case $s in
   warp) step warp 270 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${ROLLOUT_WORLDS:-16,128,1024}" --compare 16 \
           --workers '' --json "$OUT/rollout_warp.json" ;;
@@ -33,6 +34,6 @@ for s in $STEPS; do case $s in
           --workers "${WORKERS:-4,8}" --json "$OUT/rollout_workers.json" ;;
   mtests) step mtests 120 python3 -m pytest -q -p no:cacheprovider tests/test_mission_devices.py ;;
   overlap) step overlap 420 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${ROLLOUT_WORLDS:-1024}" --compare 16 \
-          --overlap-compare "${OVERLAP_WORLDS:-1024}" --workers '' --json "$OUT/rollout_overlap.json" ;;
+          --overlap-compare "${OVERLAP_WORLDS:-1024}" --workers '' --json "$OUT/rollout_overlap${TAG:-}.json" ;;
 esac; done
 tail -c 6000 "$LOG"
