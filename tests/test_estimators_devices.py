@@ -49,7 +49,9 @@ def test_particle_filter_on_cuda_follows_the_cpu_one():
 
 def test_planner_wind_filter_and_sensor_on_cuda_follow_the_cpu_ones():
     """The EMGR planner (same choices, velocities to float32 round-off of the kernel), the wind filter
-    (float64 sums) and the sensor's Philox noise (the same bits) on both devices."""
+    (float64 sums) and the sensor's Philox noise (the same counter bits; the normal transform's log
+    and cos differ between the CPU's and CUDA's maths libraries in the last ulp: 3e-15 relative on an
+    H100 in session 18) on both devices."""
     import torch
 
     from gsl_mujoco.config import EMGRConfig
@@ -77,7 +79,7 @@ def test_planner_wind_filter_and_sensor_on_cuda_follow_the_cpu_ones():
     same = out["cuda"][1] == out["cpu"][1]
     np.testing.assert_allclose(out["cuda"][0][same], out["cpu"][0][same], rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(out["cuda"][2], out["cpu"][2], rtol=1e-12)
-    np.testing.assert_array_equal(out["cuda"][3], out["cpu"][3])
+    np.testing.assert_allclose(out["cuda"][3], out["cpu"][3], rtol=1e-13, atol=0)
 
 
 def test_a_warp_backend_mission_runs_on_cuda():
