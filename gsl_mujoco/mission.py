@@ -20,7 +20,8 @@ Two ways to run:
 respawns, which read the plume as the sensor saw it; the results are the same bit for bit. By
 default it is on where the step has somewhere to run: a GPU, or a CPU process with more than one core
 (worker processes have one each). ``sor_chunk_worlds`` (GPU): the plume's SOR sweeps a chunk of
-worlds at a time (WindField), the same numbers.
+worlds at a time (WindField), the same numbers; by default OVERLAP_SOR_CHUNK_WORLDS on a GPU with the
+overlap, where the shorter launches let the autonomy's kernels in between the plume's, else 0.
 """
 from __future__ import annotations
 
@@ -36,9 +37,12 @@ from .scene import build_model, sample_episode, sample_spawn
 from .sensing import Sensor
 from .timing import BlockTimer
 from .vehicle import make_vehicle
-from .warp_util import device_sync
+from .warp_util import device_sync, resolve_device
 
 OUTCOMES = ("success", "collision", "timeout", "resampled")
+# SOR chunk of the overlapped plume on a GPU (ours, session 18, H100, 1 024 worlds of the paper's
+# setting: 28 100 agent steps/s against 20 300 without chunks; alone the chunks slow the plume ~10%).
+OVERLAP_SOR_CHUNK_WORLDS = 32
 
 
 class Mission:
@@ -50,7 +54,7 @@ class Mission:
                  plume_cfg: PlumeConfig | None = None, autonomy_cfg: AutonomyConfig | None = None,
                  reward_cfg: RewardConfig | None = None, model=None, profile: bool = False,
                  autonomy_overrides: dict | None = None, overlap_plume: bool | None = None,
-                 sor_chunk_worlds: int = 0):
+                 sor_chunk_worlds: int | None = None):
         check_int("nplume", nplume, 1)
         check_int("drones_per_plume", drones_per_plume, 1)
         task = stage if isinstance(stage, TaskConfig) else stage_config(stage)
@@ -69,6 +73,12 @@ class Mission:
         self.autonomy_cfg = apply_overrides(
             autonomy_cfg or AutonomyConfig(flight_band=tuple(task.flight_band), v_max=task.v_max),
             autonomy_overrides)
+        gpu = resolve_device(device) != "cpu"
+        if overlap_plume is None:
+            overlap_plume = gpu or cpu_threads() > 1
+        self.overlap_plume = bool(overlap_plume)
+        if sor_chunk_worlds is None:
+            sor_chunk_worlds = OVERLAP_SOR_CHUNK_WORLDS if gpu and self.overlap_plume else 0
         self.plume = PlumeWorld(self.plume_cfg, self.nplume, device, sor_chunk_worlds=sor_chunk_worlds)
         # with the warp backend (GPU rollouts) the sensor noise is drawn there too, for all drones at once
         on_device = self.autonomy_cfg.forward.backend == "warp"
@@ -88,9 +98,6 @@ class Mission:
         self.outcome = np.full(W, "", dtype=object)
         self.plume_steps = 0
         self.obs = np.zeros((W, 15), np.float32)
-        if overlap_plume is None:
-            overlap_plume = self.plume.device != "cpu" or cpu_threads() > 1
-        self.overlap_plume = bool(overlap_plume)
         self.wind = np.zeros((W, 3))                    # the wind at each drone now [m/s]
 
     # --- geometry helpers ---

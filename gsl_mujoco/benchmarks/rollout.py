@@ -43,9 +43,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--overlap-compare", type=int, default=0, metavar="N",
                         help="unprofiled agent steps/s of N plume worlds (each --drones-per-plume) with the overlap "
                              "off and on, alternated twice (0: skip)")
-    parser.add_argument("--sor-chunk-worlds", type=int, default=0, metavar="N",
-                        help="GPU: the plume's SOR sweeps N worlds at a time, from the card's L2 (WindField."
-                             "sor_chunk_worlds; 0: all worlds in each launch)")
+    parser.add_argument("--sor-chunk-worlds", type=int, default=None, metavar="N",
+                        help="GPU: the plume's SOR sweeps N worlds at a time (WindField.sor_chunk_worlds; 0: all "
+                             "worlds in each launch; default: the Mission's, 32 on a GPU with the overlap, else 0)")
     parser.add_argument("--workers", type=int_list_or_none, default="1,2",
                         help="process counts to compare on the vector env, with the largest --nworld plume "
                              "worlds and each --drones-per-plume ('' skips)")
@@ -88,7 +88,7 @@ def mission_kwargs(args) -> dict:
 
     kw = {"autonomy_overrides": {"forward.backend": args.forward_backend},
           "overlap_plume": {"auto": None, "on": True, "off": False}[getattr(args, "overlap_plume", "auto")],
-          "sor_chunk_worlds": getattr(args, "sor_chunk_worlds", 0)}
+          "sor_chunk_worlds": getattr(args, "sor_chunk_worlds", None)}
     if args.plume_grid:
         if len(args.plume_grid) != 3:
             raise ConfigError(f"--plume-grid {args.plume_grid}: give three cell counts NX,NY,NZ (e.g. 16,8,8)")
@@ -132,7 +132,8 @@ def separate_vs_batched(args, n: int) -> dict:
 
 def overlap_comparison(args, n: int, dpp: int, rounds: int = 2) -> dict:
     """Unprofiled closed loop (policy included) of n plume worlds with Mission.overlap_plume off and
-    on, the two missions stepped in alternate rounds of args.steps (the machine's drift hits both)."""
+    on, the two missions stepped in alternate rounds of args.steps (the machine's drift hits both);
+    without --sor-chunk-worlds each takes the Mission's default chunk (on a GPU 0 and 32)."""
     from gsl_mujoco.mission import Mission
 
     kw = mission_kwargs(args)
@@ -154,7 +155,8 @@ def overlap_comparison(args, n: int, dpp: int, rounds: int = 2) -> dict:
                 obs[name] = m.step(act(obs[name]))[0]
             rates[name].append(args.steps * m.nworld / (time.perf_counter() - t0))
     return {"plume_worlds": n, "drones_per_plume": dpp, "off_agent_steps_per_s": rates["off"],
-            "on_agent_steps_per_s": rates["on"], "speedup": float(np.median(rates["on"]) / np.median(rates["off"]))}
+            "on_agent_steps_per_s": rates["on"], "speedup": float(np.median(rates["on"]) / np.median(rates["off"])),
+            "sor_chunk_worlds": {name: m.plume.wind.sor_chunk_worlds for name, m in missions.items()}}
 
 
 def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
