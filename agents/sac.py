@@ -18,15 +18,13 @@ from __future__ import annotations
 
 import copy
 import math
-import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from gsl_mujoco.atomic import atomic_write
 from gsl_mujoco.config import SACConfig
 
 __all__ = ["ReplayBuffer", "Actor", "QNet", "SACAgent", "soft_bellman_target", "polyak_update",
@@ -342,23 +340,5 @@ class SACAgent:
 
 
 def atomic_torch_save(obj, path) -> None:
-    """torch.save to a temp file beside `path`, fsync it, then os.replace: `path` is old or new, never partial."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    if hasattr(os, "O_DIRECTORY"):  # make the rename itself durable
-        dir_fd = os.open(path.parent, os.O_DIRECTORY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
+    """torch.save, atomically (gsl_mujoco.atomic): `path` is old or new, never partial."""
+    atomic_write(path, lambda f: torch.save(obj, f), "wb")

@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from gsl_mujoco.atomic import atomic_write_json
 from gsl_mujoco.autonomy import AutonomyConfig
 from gsl_mujoco.config import ConfigError, SACConfig
 from gsl_mujoco.config._validate import check_int, check_positive
@@ -65,16 +66,6 @@ class TrainSettings:
         check_int("eval_episodes", self.eval_episodes, 0)
         check_int("checkpoint_every", self.checkpoint_every, 1)
         check_positive("log_every", self.log_every)
-
-
-def atomic_write_json(path: Path, data: dict) -> None:
-    """Write JSON so that `path` holds either the old or the new content, never a partial one."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=True)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def warm_start_on_hint(agent: SACAgent, states: np.ndarray, steps: int, lr: float = 1e-3,

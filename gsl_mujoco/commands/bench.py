@@ -56,7 +56,7 @@ def cpu_info(path: Path = Path("/proc/cpuinfo")) -> dict:
 
 
 def run(args) -> int:
-    from gsl_mujoco.agents.train import atomic_write_json
+    from gsl_mujoco.atomic import atomic_write_json
 
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

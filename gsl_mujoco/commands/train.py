@@ -94,7 +94,7 @@ def train_stage(stage: int, args, out: Path, init_from: Path | None) -> dict:
 def write_report(out: Path) -> tuple:
     """summary.json (settings, hardware, wall time, episodes, evaluations per stage) and curves.png."""
     from gsl_mujoco.agents.curves import plot_curves, summarize_runs
-    from gsl_mujoco.agents.train import atomic_write_json
+    from gsl_mujoco.atomic import atomic_write_json
 
     summary = summarize_runs(out)
     atomic_write_json(out / "summary.json", summary)
