@@ -194,6 +194,11 @@ class PlumeWorld:
         else:
             flight.result()
 
+    def __del__(self):
+        # a step in flight must not outlive the arrays it writes (on a GPU their frees queue after it)
+        if getattr(self, "_in_flight", None) is not None:
+            self.finish()
+
     @property
     def in_flight(self) -> bool:
         """Whether a step_async() is not finished yet."""
