@@ -31,9 +31,19 @@ def resolve_device(device: str) -> str:
 
 
 def device_sync(device: str):
-    """A function that waits for `device`'s queued kernels (for timing), or None on the CPU, whose
-    Warp kernels finish before their launch returns."""
+    """A function that waits for the kernels queued on `device`'s main streams, Warp's and torch's
+    (for timing), or None on the CPU, whose Warp kernels finish before their launch returns. A plume
+    step in flight on its own stream (PlumeWorld.step_async) is not waited for: the block that
+    finishes it pays what of it the host did not hide."""
     name = resolve_device(device)
     if name == "cpu":
         return None
-    return lambda: wp.synchronize_device(name)
+    import torch
+
+    torch_stream = torch.cuda.current_stream(torch.device(name))
+
+    def wait():
+        wp.synchronize_stream(wp.get_stream(name))
+        torch_stream.synchronize()
+
+    return wait
