@@ -117,6 +117,7 @@ def test_bench_rollout_cut_short_keeps_its_finished_runs(tmp_path, monkeypatch):
     whole = json.loads(out.read_text())
     assert "partial" not in whole and whole["overlap"][0]["plume_worlds"] == 2
     assert len(whole["overlap"][0]["on_agent_steps_per_s"]) == 2
+    assert whole["overlap"][0]["phase1_fraction"]["on"] == whole["overlap"][0]["phase1_fraction"]["off"]
 
 
 @pytest.mark.parametrize("backend", ["numpy", "warp"])

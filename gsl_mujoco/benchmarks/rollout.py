@@ -147,15 +147,17 @@ def overlap_comparison(args, n: int, dpp: int, rounds: int = 2) -> dict:
         rng = np.random.default_rng(0)
         for _ in range(args.warmup):
             obs[name] = m.step(rng.uniform(-1, 1, (m.nworld, 3)))[0]
-    rates = {name: [] for name in missions}
+    rates, tracking = {name: [] for name in missions}, {name: 0 for name in missions}
     for _ in range(rounds):
         for name, m in missions.items():
             t0 = time.perf_counter()
             for _ in range(args.steps):
-                obs[name] = m.step(act(obs[name]))[0]
+                obs[name], _, _, _, info = m.step(act(obs[name]))
+                tracking[name] += int((info["phase"] == 1).sum())
             rates[name].append(args.steps * m.nworld / (time.perf_counter() - t0))
     return {"plume_worlds": n, "drones_per_plume": dpp, "off_agent_steps_per_s": rates["off"],
             "on_agent_steps_per_s": rates["on"], "speedup": float(np.median(rates["on"]) / np.median(rates["off"])),
+            "phase1_fraction": {name: k / (rounds * args.steps * n * dpp) for name, k in tracking.items()},
             "sor_chunk_worlds": {name: m.plume.wind.sor_chunk_worlds for name, m in missions.items()}}
 
 
