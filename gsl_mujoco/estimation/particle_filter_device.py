@@ -128,14 +128,13 @@ class DeviceParticleFilter:
     def _uniform_in_bounds(self, idx, m: int) -> torch.Tensor:
         return self._lo + (self._hi - self._lo) * self.streams.uniform(idx, 3 * m).view(len(idx), m, 3)
 
-    def log_likelihood(self, y, r, wind, worlds) -> torch.Tensor:
-        """ln p(y | theta_i) (n,Np) of the worlds (n,), ParticleFilter.log_likelihood on the device."""
-        on_device = lambda a: torch.as_tensor(a[worlds], device=self.dev)
-        c = self.forward.predict_on_device(on_device(r)[:, None, :], on_device(wind),
-                                           self._particles[torch.as_tensor(worlds, device=self.dev)])[:, :, 0]
+    def log_likelihood(self, y, r, wind, rows) -> torch.Tensor:
+        """ln p(y | theta_i) (n,Np) of the worlds `rows` (n,) from y (n,), r (n,3) and wind (n,3), all
+        tensors on the device; ParticleFilter.log_likelihood there."""
+        c = self.forward.predict_on_device(r[:, None, :], wind, self._particles[rows])[:, :, 0]
         s = self.sensor_cfg
         var = (s.noise_std ** 2 + self.cfg.model_error_abs ** 2 + (self.cfg.model_error_rel * c) ** 2).clamp(min=1e-30)
-        res = (torch.as_tensor(y[worlds], device=self.dev)[:, None] - s.bias) - c
+        res = (y[:, None] - s.bias) - c
         ll = -0.5 * res * res / var - 0.5 * torch.log(2.0 * math.pi * var)
         return torch.where(torch.isnan(ll), -math.inf, ll)
 
@@ -144,14 +143,17 @@ class DeviceParticleFilter:
         resample those whose ESS fell below ess_threshold * N_p (anchor (W,3): see ParticleFilter)."""
         y, r, wind, mask = update_inputs(y, r, wind, mask, self.nworld)
         self.resampled = np.zeros(self.nworld, dtype=bool)
-        masked = torch.as_tensor(np.flatnonzero(mask), device=self.dev)
+        masked_idx = np.flatnonzero(mask)
+        idx = np.flatnonzero(mask & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(wind), axis=1))
+        index = torch.as_tensor(np.concatenate([masked_idx, idx]), device=self.dev)   # one upload for both
+        masked, rows = index[:masked_idx.size], index[masked_idx.size:]
         self._weights_before[masked] = self._weights[masked]
         self._particles_before[masked] = self._particles[masked]
-        idx = np.flatnonzero(mask & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(wind), axis=1))
         if idx.size == 0:
             return
-        rows = torch.as_tensor(idx, device=self.dev)
-        logw = self.cfg.forgetting * torch.log(self._weights[rows]) + self.log_likelihood(y, r, wind, idx)
+        data = torch.as_tensor(np.concatenate([y[idx, None], r[idx], wind[idx]], axis=1), device=self.dev)
+        logw = self.cfg.forgetting * torch.log(self._weights[rows]) + self.log_likelihood(
+            data[:, 0], data[:, 1:4], data[:, 4:7], rows)
         top = logw.max(dim=1, keepdim=True).values
         ok = torch.isfinite(top)
         w = torch.exp(logw - torch.where(ok, top, 0.0))                # log-sum-exp normalisation

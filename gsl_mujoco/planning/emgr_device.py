@@ -34,8 +34,15 @@ class DeviceEMGRPlanner(EMGRPlanner):
         cfg = self.cfg
         r = _vectors("r", r)
         theta_hat = _vectors("theta_hat", theta_hat, r.shape[0])
-        n, on = r.shape[0], lambda a: torch.as_tensor(a, dtype=torch.float64, device=self.device)
-        r_t, theta_t = on(r), on(theta_hat)
+        n = r.shape[0]
+        host = [r, theta_hat]
+        if gramian is not None:
+            g = np.asarray(gramian, dtype=float)
+            if g.shape != (n, 3, 3):
+                raise ValueError(f"gramian has shape {g.shape}, expected ({n}, 3, 3)")
+            host.append(g.reshape(n, 9))
+        packed = torch.as_tensor(np.concatenate(host, axis=1), dtype=torch.float64, device=self.device)  # one upload
+        r_t, theta_t = packed[:, :3], packed[:, 3:6]
         clip = lambda x: torch.maximum(torch.minimum(x, self._hi_t), self._lo_t)
         cand = clip(r_t[:, None, :] + cfg.step_radius * self._directions)              # (n, M, 3)
         m = cand.shape[1]
@@ -45,10 +52,7 @@ class DeviceEMGRPlanner(EMGRPlanner):
         psi_gram = psi[..., :, None] * psi[..., None, :] / (4.0 * cfg.plan_eps * cfg.plan_eps)
         a = psi_gram
         if gramian is not None:
-            g = np.asarray(gramian, dtype=float)
-            if g.shape != (n, 3, 3):
-                raise ValueError(f"gramian has shape {g.shape}, expected ({n}, 3, 3)")
-            a = cfg.gamma_w * on(g)[:, None] + psi_gram
+            a = cfg.gamma_w * packed[:, 6:].reshape(n, 3, 3)[:, None] + psi_gram
         sigma_min = torch.linalg.eigvalsh(a)[..., 0].clamp(min=0.0)
         index = 1.0 / sigma_min.clamp(min=cfg.eps_w)                                  # (n, M)
         info = torch.diagonal(psi_gram, dim1=2, dim2=3).sum(dim=-1)                    # (n, M)
