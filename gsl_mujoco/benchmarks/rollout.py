@@ -38,8 +38,8 @@ def add_arguments(parser) -> None:
                              "most own time (slows the run; 0: off)")
     parser.add_argument("--overlap-plume", choices=("auto", "on", "off"), default="auto",
                         help="start the plume's next step before the autonomy (Mission.overlap_plume; auto: on a GPU "
-                             "or with more than one core). The profiled runs sync the device after each block, "
-                             "which undoes it on a GPU: --overlap-compare measures it unprofiled")
+                             "or with more than one core). The profiled runs charge the part of the plume's step the host did "
+                             "not hide to the plume block; --overlap-compare measures the gain unprofiled")
     parser.add_argument("--overlap-compare", type=int, default=0, metavar="N",
                         help="unprofiled agent steps/s of N plume worlds (each --drones-per-plume) with the overlap "
                              "off and on, alternated twice (0: skip)")
@@ -83,12 +83,13 @@ def memory_bytes(device: str):
 
 
 def mission_kwargs(args) -> dict:
-    """Mission keywords of the options: the forward model's backend, and the plume's grid if given."""
+    """Mission keywords of the options: the forward model's backend, the plume's overlap and SOR chunk,
+    and the plume's grid if given."""
     from gsl_mujoco.config import ConfigError, PlumeConfig
 
     kw = {"autonomy_overrides": {"forward.backend": args.forward_backend},
-          "overlap_plume": {"auto": None, "on": True, "off": False}[getattr(args, "overlap_plume", "auto")],
-          "sor_chunk_worlds": getattr(args, "sor_chunk_worlds", None)}
+          "overlap_plume": {"auto": None, "on": True, "off": False}[args.overlap_plume],
+          "sor_chunk_worlds": args.sor_chunk_worlds}
     if args.plume_grid:
         if len(args.plume_grid) != 3:
             raise ConfigError(f"--plume-grid {args.plume_grid}: give three cell counts NX,NY,NZ (e.g. 16,8,8)")

@@ -58,8 +58,6 @@ def cpu_info(path: Path = Path("/proc/cpuinfo")) -> dict:
 def run(args) -> int:
     from gsl_mujoco.atomic import atomic_write_json
 
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
     # A benchmark of several runs hands each partial result to args.save_partial, so that a run cut
     # short (a time limit, a lost GPU machine) keeps what it measured in --json, marked "partial".
     host = machine_info()

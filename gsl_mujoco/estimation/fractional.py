@@ -66,18 +66,18 @@ class FractionalWindFilter:
         return u
 
     def _advance(self) -> tuple:
-        """Count the new sample: (its slot, the slots newest first (length,), samples per world (W,))."""
+        """Count the new sample: (its slot, samples per world (W,))."""
         slot = self._slot
         self._slot = (slot + 1) % self.length
         self._count += 1
-        newest_first = (slot - np.arange(self.length)) % self.length
-        return slot, newest_first, np.minimum(self._count, self.length)
+        return slot, np.minimum(self._count, self.length)
 
     def update(self, wind) -> np.ndarray:
         """Append wind (W,3) [m/s] to every world's history -> filtered wind (W,3)."""
         u = self._winds(wind)
-        slot, newest_first, n = self._advance()
+        slot, n = self._advance()
         self._hist[:, slot] = u
+        newest_first = (slot - np.arange(self.length)) % self.length
         self.filtered = np.einsum("wj,wjc->wc", self._table[n - 1], self._hist[:, newest_first])
         return self.filtered.copy()
 
@@ -99,7 +99,7 @@ class DeviceFractionalWindFilter(FractionalWindFilter):
     def update(self, wind) -> np.ndarray:
         """FractionalWindFilter.update on the device."""
         u = self._winds(wind)
-        slot, _, n = self._advance()
+        slot, n = self._advance()
         packed = torch.as_tensor(np.concatenate([u, n[:, None]], axis=1), device=self.device)   # (W,4)
         self._hist[:, slot] = packed[:, :3]
         weights = self._table_t[packed[:, 3].long() - 1]
