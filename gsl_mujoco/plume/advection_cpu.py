@@ -1,14 +1,14 @@
 """The CPU layout of the semi-Lagrangian advection (wind.py step 1) as a native C++ loop, one per
 world (Warp's func_native): out(x) = u(x - dt u*), u* = u(x) (Euler) or u(x - dt/2 u(x)) (RK2),
 trilinear sampling clamped to the grid, 0 in obstacles. The same float32 operations in the same
-order as wind_kernels.advect with grid.sample_vec3, so the field is bit-identical to the GPU path's
-(tests/test_wind.py).
+order as wind_kernels.step_kernels' advect with grid.sample_vec3, so the field is bit-identical to the
+GPU path's (tests/test_wind.py).
 
 Why native: as for projection_cpu.py, Warp's CPU code reads arrays through run-time strides; here the
 loop runs over contiguous z-columns of each world, without branches, so the compiler vectorises it
 with gathers (-march=native, Warp's default CPU flags). Measured on this project's 2-core CPU
 (AVX-512) at 64x32x32, per world: Euler 0.56 ms, RK2 1.05 ms; the scalar native loop took 1.3 and
-3.1 ms, wind_kernels.advect 2.0 ms (Euler).
+3.1 ms, the GPU layout's advect kernel 2.0 ms (Euler).
 """
 from __future__ import annotations
 
@@ -81,5 +81,5 @@ def _advect_world(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32
 @wp.kernel
 def advect_planes(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32), h: wp.vec3, dt: float,
                   rk2: int, out: wp.array4d(dtype=wp.vec3)):
-    """wind_kernels.advect for world wp.tid() (launch over nworld, CPU); arrays contiguous."""
+    """wind_kernels.step_kernels' advect for world wp.tid() (launch over nworld, CPU); arrays contiguous."""
     _advect_world(u, solid, h, dt, rk2, out, wp.tid())

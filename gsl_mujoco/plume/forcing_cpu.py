@@ -1,11 +1,11 @@
 """The CPU layout of the forcing (wind.py step 3) as a native C++ loop, one per world (Warp's
 func_native): u <- keep[k] (u + relax (shear[k] m - u)), 0 in obstacles. The same float32
-operations in the same order as wind_kernels.force, so the field is bit-identical to the GPU
-path's (tests/test_wind.py).
+operations in the same order as wind_kernels.step_kernels' force, so the field is bit-identical to
+the GPU path's (tests/test_wind.py).
 
 Why native: as for projection_cpu.py, Warp's CPU code reads arrays through run-time strides; here
 the loop over each z-column is contiguous and vectorises. Measured on this project's 2-core CPU at
-64x32x32, per world: 0.07 ms against 0.37 ms for wind_kernels.force.
+64x32x32, per world: 0.07 ms against 0.37 ms for the GPU layout's force kernel.
 """
 from __future__ import annotations
 
@@ -49,6 +49,6 @@ def _force_world(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), so
 def force_planes(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32),
                  shear: wp.array(dtype=float), keep: wp.array(dtype=float), relax: float,
                  out: wp.array4d(dtype=wp.vec3)):
-    """wind_kernels.force for world wp.tid() (launch over nworld, CPU); arrays contiguous, out may
+    """wind_kernels.step_kernels' force for world wp.tid() (launch over nworld, CPU); arrays contiguous, out may
     alias u."""
     _force_world(u, mean, solid, shear, keep, relax, out, wp.tid())

@@ -1,7 +1,7 @@
 """The CPU layout of the Helmholtz-Hodge projection (wind.py step 4) as native C++ loops, one per
 world (Warp's func_native): b = D u, the red-black SOR on L p = b, and u <- u - A G p. They make the
-updates of wind_kernels.divergence, sor_half_sweep and subtract_gradient, in the same order and with the
-same float32 arithmetic, so the fields are bit-identical to the GPU path's (tests/test_wind.py).
+updates of wind_kernels.step_kernels' divergence and subtract_gradient and of sor_kernels' half_sweep,
+in the same order and with the same float32 arithmetic, so the fields are bit-identical to the GPU path's (tests/test_wind.py).
 
 Why native: Warp's CPU code indexes arrays through run-time strides, which keeps the compiler from
 vectorising. Here the divergence and the gradient correction run over whole x-planes as flat,
@@ -114,7 +114,7 @@ EACH_SPLIT(STATIC_COPY)
 #undef BIT
 """
 
-# `iterations` red-black SOR sweeps of L p = b (wind_kernels.sor_half_sweep), from the pressure p holds:
+# `iterations` red-black SOR sweeps of L p = b (wind_kernels.sor_kernels), from the pressure p holds:
 # p and b into the split layout, the sweeps, p back.
 _SOLVE = _SPLIT + r"""
 float* P = p.data + w * world;
@@ -235,7 +235,7 @@ def subtract_gradient_planes(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=f
 
 
 def sor_scratch(nworld: int, grid: tuple, device: str, mask_dtype=wp.int32) -> tuple:
-    """The colour-split scratch of the SOR (sor_solve_planes, wind_kernels.sor_half_sweep): p, b and
+    """The colour-split scratch of the SOR (sor_solve_planes, wind_kernels.sor_kernels): p, b and
     1/diag of both colours (float) and the face mask of both (mask_dtype: int32 here, the FLUID bits
     in uint8 on a GPU), each colour nx ny ceil(nz / 2) cells between two guards, zeroed."""
     nx, ny, nz = grid

@@ -108,11 +108,10 @@ class WindField:
             raise ConfigError(f"layout = 'cpu' runs on device 'cpu' only (device = {self.device!r})")
         self._cpu_layout = layout == "cpu"
         self._per = nz if self._cpu_layout else 1
-        self._dim = (W, nx, ny, nz // self._per)
+        self._kernels = K.step_kernels(nx, ny, nz, self._per)       # launched over self._threads() threads
         # the SOR's colour-split scratch (wind_kernels.split_index); the GPU keeps the mask's FLUID bits in uint8
         self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
         self._sor_split = CPU.sor_scratch(W, cfg.grid, dev, wp.int32 if self._cpu_layout else wp.uint8)
-        self._sor_dim = (W, nx, ny, (nz + 1) // 2)                          # one thread per cell of one colour
         # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
         z = (np.arange(nz) + 0.5) * dz
         k = np.arange(nz)
@@ -199,7 +198,7 @@ class WindField:
             wp.launch(advection_cpu.advect_planes, dim=self.nworld,
                       inputs=[self.velocity, self.solid, self.h, dt, rk2], outputs=[self._scratch], device=self.device)
         else:
-            wp.launch(K.advect, dim=self._dim, inputs=[self.velocity, self.solid, self.h, dt, rk2, self._per],
+            wp.launch(self._kernels.advect, dim=self._threads(), inputs=[self.velocity, self.solid, self.h, dt, rk2],
                       outputs=[self._scratch], device=self.device)
         advected = self._diffuse(dt) if cfg.viscosity > 0.0 else self._scratch
         t1 = self._tick()
@@ -235,8 +234,6 @@ class WindField:
         part._sor_split = tuple(a[lo:hi] for a in self._sor_split)
         part.nworld = hi - lo
         part.shape = (part.nworld, *self.shape[1:])
-        part._dim = (part.nworld, *self._dim[1:])
-        part._sor_dim = (part.nworld, *self._sor_dim[1:])
         part.last_timings = {}
         return part
 
@@ -256,7 +253,7 @@ class WindField:
                       inputs=[self.velocity, self.pressure, self._mask, self._inv_h],
                       outputs=[out], device=self.device)
         else:
-            wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
+            wp.launch(self._kernels.divergence, dim=self._threads(), inputs=[self.velocity, self._mask, self._inv_h],
                       outputs=[out], device=self.device)
         return out.numpy().astype(np.float64)
 
@@ -277,8 +274,9 @@ class WindField:
                       inputs=[src, self._mean, self.solid, self._shear, keep, relax], outputs=[self.velocity],
                       device=self.device)
             return
-        wp.launch(K.force, dim=self._dim, inputs=[src, self._mean, self.solid, self._shear, keep, relax, self._per],
-                  outputs=[self.velocity], device=self.device)
+        wp.launch(self._kernels.force, dim=self._threads(),
+                  inputs=[src, self._mean, self.solid, self._shear, keep, relax], outputs=[self.velocity],
+                  device=self.device)
 
     def _diffuse(self, dt: float) -> wp.array:
         """Implicit viscosity of the advected field self._scratch by Jacobi sweeps; returns the
@@ -287,7 +285,7 @@ class WindField:
         u0 = cur = self._scratch
         for n in range(VISCOSITY_JACOBI_SWEEPS):
             nxt = (self._scratch2, self.velocity)[n % 2]
-            wp.launch(K.diffuse_jacobi, dim=self._dim, inputs=[u0, cur, self.solid, alpha, self._per],
+            wp.launch(self._kernels.diffuse_jacobi, dim=self._threads(), inputs=[u0, cur, self.solid, alpha],
                       outputs=[nxt], device=self.device)
             cur = nxt
         return cur
@@ -303,11 +301,11 @@ class WindField:
             wp.launch(CPU.subtract_gradient_planes, dim=self.nworld,
                       inputs=[self.velocity, self.pressure, self._mask, self._inv_h], device=dev)
             return
-        wp.launch(K.divergence, dim=self._dim, inputs=[self.velocity, self._mask, self._inv_h, self._per],
+        wp.launch(self._kernels.divergence, dim=self._threads(), inputs=[self.velocity, self._mask, self._inv_h],
                   outputs=[self._rhs], device=dev)
         self._sor_solve(cfg.sor_iterations)
-        wp.launch(K.subtract_gradient, dim=self._dim,
-                  inputs=[self.velocity, self.pressure, self._mask, self._inv_h, self._per], device=dev)
+        wp.launch(self._kernels.subtract_gradient, dim=self._threads(),
+                  inputs=[self.velocity, self.pressure, self._mask, self._inv_h], device=dev)
 
     def _sor_solve(self, iterations: int) -> None:
         """`iterations` red-black SOR sweeps of L p = b (p = self.pressure, b = self._rhs) from the p it
@@ -322,19 +320,26 @@ class WindField:
                       inputs=[self.pressure, self._rhs, self._mask, *self._sor_split,
                               self._inv_h2, cfg.sor_omega, iterations], device=dev)
             return
-        nx, ny = cfg.grid[:2]
+        nx, ny, nz = cfg.grid
+        sor = K.sor_kernels(nx, ny, nz)
         arrays = (self.pressure, self._rhs, *self._sor_split)
         chunk = self.sor_chunk_worlds
         parts = ([arrays] if not chunk or chunk >= self.nworld else        # views only where chunks are asked
                  [tuple(a[lo:min(lo + chunk, self.nworld)] for a in arrays) for lo in range(0, self.nworld, chunk)])
         for pressure, rhs, split, fluid in parts:
             n = pressure.shape[0]
-            wp.launch(K.sor_split_in, dim=(n, *self.shape[1:]), inputs=[pressure, rhs, split], device=dev)
+            cells = n * nx * ny * nz
+            wp.launch(sor.split_in, dim=cells, inputs=[pressure, rhs, split], device=dev)
             for _ in range(iterations):
                 for colour in (0, 1):
-                    wp.launch(K.sor_half_sweep, dim=(n, *self._sor_dim[1:]),
-                              inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour, nx, ny], device=dev)
-            wp.launch(K.sor_split_out, dim=(n, *self.shape[1:]), inputs=[split, pressure], device=dev)
+                    wp.launch(sor.half_sweep, dim=n * nx * ny * ((nz + 1) // 2),   # a thread per cell of a colour
+                              inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour], device=dev)
+            wp.launch(sor.split_out, dim=cells, inputs=[split, pressure], device=dev)
+
+    def _threads(self) -> int:
+        """Threads of a flat launch of the step kernels: nworld nx ny (nz / per)."""
+        nx, ny, nz = self.cfg.grid
+        return self.nworld * nx * ny * (nz // self._per)
 
     def _tick(self) -> float:
         if self.profile:

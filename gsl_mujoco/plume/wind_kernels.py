@@ -21,15 +21,18 @@ Each cell stores a face mask, built once per reset: bit d set if face d is FLUID
 is OPEN (d = 0:-x 1:+x 2:-y 3:+y 4:-z 5:+z); 0 in obstacle cells. A fluid cell whose faces are all
 closed also has mask 0: it has no flux, no divergence and is never updated.
 
-The pointwise step kernels take `per_thread`: each thread handles that many consecutive cells
-along z (launch dim (nworld, nx, ny, nz / per_thread)): a whole column on the CPU, where Warp runs
-threads serially and per-thread cost dominates simple kernels, one cell on a GPU. For the same
-reason the CPU runs the projection of a world (divergence, all SOR sweeps, gradient correction) in
-one thread as native vectorised loops (projection_cpu.py), a GPU one SOR colour per launch
-(sor_half_sweep); both do the same updates in the same order, with the same arithmetic, in the same
-colour-split layout (split_index).
+The step's kernels are made per grid (step_kernels, sor_kernels) and launched flat, the grid's sizes
+compiled in. The pointwise ones handle `per` consecutive cells along z per thread: a whole column on
+the CPU, where Warp runs threads serially and per-thread cost dominates simple kernels, one cell on a
+GPU. For the same reason the CPU runs the projection of a world (divergence, all SOR sweeps, gradient
+correction) in one thread as native vectorised loops (projection_cpu.py), a GPU one SOR colour per
+launch (sor_kernels' half_sweep); both do the same updates in the same order, with the same
+arithmetic, in the same colour-split layout (split_index).
 """
 from __future__ import annotations
+
+import functools
+from types import SimpleNamespace
 
 import warp as wp
 
@@ -181,83 +184,129 @@ def ou_mean_wind(seeds: wp.array(dtype=wp.int32), counter: wp.array(dtype=wp.int
     mean[w] = mu + wp.cw_mul(mean[w] - mu, decay) + wp.cw_mul(noise, xi)
 
 
-@wp.kernel
-def advect(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32), h: wp.vec3, dt: float,
-           rk2: int, per_thread: int, out: wp.array4d(dtype=wp.vec3)):
-    """Semi-Lagrangian advection of Eq. (momentum): out(x) = u(x - dt u*) with the backtrace
-    velocity u* = u(x) (Euler, rk2 = 0) or u(x - dt/2 u(x)) (RK2, rk2 = 1); trilinear sampling
-    clamped to the grid; 0 in obstacles."""
-    w, i, j, t = wp.tid()
-    for n in range(per_thread):
-        k = t * per_thread + n
-        v = wp.vec3(0.0)
-        if solid[w, i, j, k] == 0:
-            x = cell_centre(i, j, k, h)
-            back = u[w, i, j, k]
-            if rk2 != 0:
-                back = sample_vec3(u, w, x - (0.5 * dt) * back, h)
-            v = sample_vec3(u, w, x - dt * back, h)
-        out[w, i, j, k] = v
+@wp.func
+def launch_cell(t: int, nx: int, ny: int, nc: int) -> wp.vec4i:
+    """(w, i, j, c) of thread t of a flat launch over nworld x nx x ny x nc threads,
+    t = ((w nx + i) ny + j) nc + c. Called with sizes compiled in as constants (step_kernels,
+    sor_half_sweep), so it costs a few multiplications, where a 4-D launch divides the 64-bit thread
+    index by sizes known only at run time."""
+    row = t // nc
+    plane = row // ny
+    return wp.vec4i(plane // nx, plane % nx, row % ny, t % nc)
 
 
-@wp.kernel
-def diffuse_jacobi(u0: wp.array4d(dtype=wp.vec3), u: wp.array4d(dtype=wp.vec3),
-                   solid: wp.array4d(dtype=wp.int32), alpha: wp.vec3, per_thread: int,
-                   out: wp.array4d(dtype=wp.vec3)):
-    """One Jacobi sweep of the implicit viscous step of Eq. (momentum), (I - nu dt lap) u = u0,
-    alpha = nu dt / h^2. Neighbours: obstacle cells u = 0 (no slip), domain faces zero gradient,
-    the ground mirrors w (no penetration)."""
-    w, i, j, t = wp.tid()
-    n3 = wp.vec3i(u.shape[1], u.shape[2], u.shape[3])
-    for n in range(per_thread):
-        k = t * per_thread + n
-        v = wp.vec3(0.0)
-        if solid[w, i, j, k] == 0:
-            c = wp.vec3i(i, j, k)
-            uc = u[w, i, j, k]
-            acc = wp.vec3(0.0)
-            for d in range(6):
-                a = d // 2
-                q = c
-                q[a] = c[a] + 2 * (d % 2) - 1
-                nb = uc
-                if q[a] < 0 and a == 2:
-                    nb = wp.vec3(uc[0], uc[1], -uc[2])
-                elif q[a] >= 0 and q[a] < n3[a]:
-                    nb = wp.where(solid[w, q[0], q[1], q[2]] != 0, wp.vec3(0.0), u[w, q[0], q[1], q[2]])
-                acc += alpha[a] * nb
-            v = (u0[w, i, j, k] + acc) / (1.0 + 2.0 * (alpha[0] + alpha[1] + alpha[2]))
-        out[w, i, j, k] = v
+@functools.lru_cache(maxsize=None)
+def step_kernels(nx: int, ny: int, nz: int, per: int) -> SimpleNamespace:
+    """The pointwise kernels of a fluid step on an nx x ny x nz grid, each launched flat over nworld nx ny
+    (nz / per) threads (launch_cell), thread (w, i, j, c) handling the `per` cells k = c per .. c per +
+    per - 1 along z: a whole column on the CPU, where Warp runs threads serially and per-thread cost
+    dominates simple kernels, one cell on a GPU. One Warp module per grid and `per`."""
+    nc = nz // per
+    module = f"{__name__}.step_{nx}x{ny}x{nz}_{per}"
 
+    @wp.kernel(module=module)
+    def advect(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32), h: wp.vec3, dt: float,
+               rk2: int, out: wp.array4d(dtype=wp.vec3)):
+        """Semi-Lagrangian advection of Eq. (momentum): out(x) = u(x - dt u*) with the backtrace
+        velocity u* = u(x) (Euler, rk2 = 0) or u(x - dt/2 u(x)) (RK2, rk2 = 1); trilinear sampling
+        clamped to the grid; 0 in obstacles."""
+        q = launch_cell(wp.tid(), nx, ny, nc)
+        w = q[0]
+        i = q[1]
+        j = q[2]
+        for n in range(per):
+            k = q[3] * per + n
+            v = wp.vec3(0.0)
+            if solid[w, i, j, k] == 0:
+                x = cell_centre(i, j, k, h)
+                back = u[w, i, j, k]
+                if rk2 != 0:
+                    back = sample_vec3(u, w, x - (0.5 * dt) * back, h)
+                v = sample_vec3(u, w, x - dt * back, h)
+            out[w, i, j, k] = v
 
-@wp.kernel
-def force(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32),
-          shear: wp.array(dtype=float), keep: wp.array(dtype=float), relax: float, per_thread: int,
-          out: wp.array4d(dtype=wp.vec3)):
-    """External forcing f of Eq. (momentum), ground drag and obstacle zeroing, fused:
-    u <- keep[k] (u + relax (U(z) - u)), U(z) = shear[k] m with shear[k] = (z_k / z_ref)^alpha_s
-    (power-law profile times the OU mean vector m), relax = 1 - exp(-dt / T_f), keep[k] the drag
-    factor 1 - c (1 - k / n) of the lowest n levels (1 above); u = 0 inside obstacles. out may alias u."""
-    w, i, j, t = wp.tid()
-    m = mean[w]
-    for n in range(per_thread):
-        k = t * per_thread + n
-        v = wp.vec3(0.0)
-        if solid[w, i, j, k] == 0:
-            v = u[w, i, j, k]
-            v = keep[k] * (v + relax * (shear[k] * m - v))
-        out[w, i, j, k] = v
+    @wp.kernel(module=module)
+    def diffuse_jacobi(u0: wp.array4d(dtype=wp.vec3), u: wp.array4d(dtype=wp.vec3),
+                       solid: wp.array4d(dtype=wp.int32), alpha: wp.vec3, out: wp.array4d(dtype=wp.vec3)):
+        """One Jacobi sweep of the implicit viscous step of Eq. (momentum), (I - nu dt lap) u = u0,
+        alpha = nu dt / h^2. Neighbours: obstacle cells u = 0 (no slip), domain faces zero gradient,
+        the ground mirrors w (no penetration)."""
+        q = launch_cell(wp.tid(), nx, ny, nc)
+        w = q[0]
+        i = q[1]
+        j = q[2]
+        n3 = wp.vec3i(nx, ny, nz)
+        for n in range(per):
+            k = q[3] * per + n
+            v = wp.vec3(0.0)
+            if solid[w, i, j, k] == 0:
+                c = wp.vec3i(i, j, k)
+                uc = u[w, i, j, k]
+                acc = wp.vec3(0.0)
+                for d in range(6):
+                    a = d // 2
+                    nb_cell = c
+                    nb_cell[a] = c[a] + 2 * (d % 2) - 1
+                    nb = uc
+                    if nb_cell[a] < 0 and a == 2:
+                        nb = wp.vec3(uc[0], uc[1], -uc[2])
+                    elif nb_cell[a] >= 0 and nb_cell[a] < n3[a]:
+                        nb = wp.where(solid[w, nb_cell[0], nb_cell[1], nb_cell[2]] != 0, wp.vec3(0.0),
+                                      u[w, nb_cell[0], nb_cell[1], nb_cell[2]])
+                    acc += alpha[a] * nb
+                v = (u0[w, i, j, k] + acc) / (1.0 + 2.0 * (alpha[0] + alpha[1] + alpha[2]))
+            out[w, i, j, k] = v
 
+    @wp.kernel(module=module)
+    def force(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32),
+              shear: wp.array(dtype=float), keep: wp.array(dtype=float), relax: float,
+              out: wp.array4d(dtype=wp.vec3)):
+        """External forcing f of Eq. (momentum), ground drag and obstacle zeroing, fused:
+        u <- keep[k] (u + relax (U(z) - u)), U(z) = shear[k] m with shear[k] = (z_k / z_ref)^alpha_s
+        (power-law profile times the OU mean vector m), relax = 1 - exp(-dt / T_f), keep[k] the drag
+        factor 1 - c (1 - k / n) of the lowest n levels (1 above); u = 0 inside obstacles. out may alias u."""
+        q = launch_cell(wp.tid(), nx, ny, nc)
+        w = q[0]
+        i = q[1]
+        j = q[2]
+        m = mean[w]
+        for n in range(per):
+            k = q[3] * per + n
+            v = wp.vec3(0.0)
+            if solid[w, i, j, k] == 0:
+                v = u[w, i, j, k]
+                v = keep[k] * (v + relax * (shear[k] * m - v))
+            out[w, i, j, k] = v
 
-@wp.kernel
-def divergence(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3,
-               per_thread: int, div: wp.array4d(dtype=float)):
-    """b = D u of every cell (0 where the mask is 0), the right-hand side of L p = b."""
-    w, i, j, t = wp.tid()
-    for n in range(per_thread):
-        k = t * per_thread + n
-        m = mask[w, i, j, k]
-        div[w, i, j, k] = wp.where(m == 0, 0.0, divergence_at(u, m, w, i, j, k, inv_h))
+    @wp.kernel(module=module)
+    def divergence(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3,
+                   div: wp.array4d(dtype=float)):
+        """b = D u of every cell (0 where the mask is 0), the right-hand side of L p = b."""
+        q = launch_cell(wp.tid(), nx, ny, nc)
+        w = q[0]
+        i = q[1]
+        j = q[2]
+        for n in range(per):
+            k = q[3] * per + n
+            m = mask[w, i, j, k]
+            div[w, i, j, k] = wp.where(m == 0, 0.0, divergence_at(u, m, w, i, j, k, inv_h))
+
+    @wp.kernel(module=module)
+    def subtract_gradient(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float),
+                          mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3):
+        """Helmholtz-Hodge correction u <- u - A G p (cells with mask 0 are left as they are)."""
+        q = launch_cell(wp.tid(), nx, ny, nc)
+        w = q[0]
+        i = q[1]
+        j = q[2]
+        for n in range(per):
+            k = q[3] * per + n
+            m = mask[w, i, j, k]
+            if m != 0:
+                u[w, i, j, k] = u[w, i, j, k] - cell_grad(p, m, w, i, j, k, inv_h)
+
+    return SimpleNamespace(advect=advect, diffuse_jacobi=diffuse_jacobi, force=force, divergence=divergence,
+                           subtract_gradient=subtract_gradient)
 
 
 @wp.func
@@ -309,66 +358,66 @@ def sor_split_static(mask: wp.array4d(dtype=wp.int32), inv_diag: wp.array4d(dtyp
     split_fluid[w, q] = wp.uint8(mask[w, i, j, k] & 63)
 
 
-@wp.kernel
-def sor_split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array2d(dtype=float)):
-    """At the start of a solve (GPU layout): p and b into the split layout."""
-    w, i, j, k = wp.tid()
-    part = split.shape[1] // 6
-    q = split_index(i, j, k, part, p.shape[2], p.shape[3])
-    split[w, q] = p[w, i, j, k]
-    split[w, 2 * part + q] = b[w, i, j, k]
+@functools.lru_cache(maxsize=None)
+def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
+    """The GPU layout's SOR kernels for an nx x ny x nz grid, flat launches with the sizes compiled in
+    (launch_cell): split_in and split_out over every cell, half_sweep over the cells of one colour."""
+    nh = (nz + 1) // 2
+    part = nx * ny * nh + 2
+    module = f"{__name__}.sor_{nx}x{ny}x{nz}"
 
+    @wp.kernel(module=module)
+    def split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array2d(dtype=float)):
+        """At the start of a solve: p and b into the split layout."""
+        q = launch_cell(wp.tid(), nx, ny, nz)
+        c = split_index(q[1], q[2], q[3], part, ny, nz)
+        split[q[0], c] = p[q[0], q[1], q[2], q[3]]
+        split[q[0], 2 * part + c] = b[q[0], q[1], q[2], q[3]]
 
-@wp.kernel
-def sor_split_out(split: wp.array2d(dtype=float), p: wp.array4d(dtype=float)):
-    """At the end of a solve (GPU layout): p back from the split layout."""
-    w, i, j, k = wp.tid()
-    p[w, i, j, k] = split[w, split_index(i, j, k, split.shape[1] // 6, p.shape[2], p.shape[3])]
+    @wp.kernel(module=module)
+    def split_out(split: wp.array2d(dtype=float), p: wp.array4d(dtype=float)):
+        """At the end of a solve: p back from the split layout."""
+        q = launch_cell(wp.tid(), nx, ny, nz)
+        p[q[0], q[1], q[2], q[3]] = split[q[0], split_index(q[1], q[2], q[3], part, ny, nz)]
 
-
-@wp.kernel
-def sor_half_sweep(split: wp.array2d(dtype=float), split_fluid: wp.array2d(dtype=wp.uint8), inv_h2: wp.vec3,
-                   omega: float, colour: int, nx: int, ny: int):
-    """One colour of a red-black SOR sweep of L p = b (Young 1971) in the split layout, GPU path:
-    p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p), launched over (nworld, nx, ny, nh); thread
-    (i, j, m) updates the cell k = 2 m + s, s = (i + j + colour) & 1. Its +-x and +-y neighbours are
-    cell m of the other colour's neighbouring rows (indices clamped; a clamped one has weight 0), its
-    -z and +z neighbours cells m - 1 + s and m + s of the other colour's row: the arithmetic of
-    projection_cpu._SOLVE, so both layouts give the same fields (a weight-0 neighbour read elsewhere
-    can change only the sign of a zero). Reads 1/diag, b, the FLUID bits and the other colour only:
-    ~10 B per cell and half-sweep."""
-    w, i, j, m = wp.tid()
-    part = split_fluid.shape[1] // 2
-    nh = (part - 2) // (nx * ny)
-    own = split_row_start(colour * part + 1, i, j, ny, nh) + m
-    d = split[w, 4 * part + own]
-    if d > 0.0:
+    @wp.kernel(module=module)
+    def half_sweep(split: wp.array2d(dtype=float), split_fluid: wp.array2d(dtype=wp.uint8), inv_h2: wp.vec3,
+                   omega: float, colour: int):
+        """One colour of a red-black SOR sweep of L p = b (Young 1971) in the split layout:
+        p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p). Thread (w, i, j, m) updates the cell
+        k = 2 m + s, s = (i + j + colour) & 1. Its +-x and +-y neighbours are cell m of the other
+        colour's neighbouring rows (indices clamped; a clamped one has weight 0), its -z and +z
+        neighbours cells m - 1 + s and m + s of the other colour's row: the arithmetic of
+        projection_cpu._SOLVE, so both layouts give the same fields (a weight-0 neighbour read
+        elsewhere can change only the sign of a zero). Reads 1/diag, b, the FLUID bits and the other
+        colour only, ~10 B per cell and half-sweep, all loads issued before the test of 1/diag so
+        that none waits for another."""
+        q = launch_cell(wp.tid(), nx, ny, nh)
+        w = q[0]
+        i = q[1]
+        j = q[2]
+        m = q[3]
+        own = split_row_start(colour * part + 1, i, j, ny, nh) + m
         other = (1 - colour) * part + 1
         s = (i + j + colour) & 1
+        start = split_row_start(other, i, j, ny, nh)
+        d = split[w, 4 * part + own]
         mk = int(split_fluid[w, own])
         x_minus = split[w, split_row_start(other, wp.max(i - 1, 0), j, ny, nh) + m]
         x_plus = split[w, split_row_start(other, wp.min(i + 1, nx - 1), j, ny, nh) + m]
         y_minus = split[w, split_row_start(other, i, wp.max(j - 1, 0), ny, nh) + m]
         y_plus = split[w, split_row_start(other, i, wp.min(j + 1, ny - 1), ny, nh) + m]
-        row = split_row_start(other, i, j, ny, nh)
-        z_minus = split[w, row + m - 1 + s]
-        z_plus = split[w, row + m + s]
-        acc = (((((bit(mk, 0) * inv_h2[0] * x_minus + bit(mk, 1) * inv_h2[0] * x_plus) + bit(mk, 2) * inv_h2[1] * y_minus)
-                 + bit(mk, 3) * inv_h2[1] * y_plus) + bit(mk, 4) * inv_h2[2] * z_minus) + bit(mk, 5) * inv_h2[2] * z_plus)
+        z_minus = split[w, start + m - 1 + s]
+        z_plus = split[w, start + m + s]
         old = split[w, own]
-        split[w, own] = old + omega * ((acc - split[w, 2 * part + own]) * d - old)
+        b = split[w, 2 * part + own]
+        if d > 0.0:
+            acc = (((((bit(mk, 0) * inv_h2[0] * x_minus + bit(mk, 1) * inv_h2[0] * x_plus)
+                      + bit(mk, 2) * inv_h2[1] * y_minus) + bit(mk, 3) * inv_h2[1] * y_plus)
+                    + bit(mk, 4) * inv_h2[2] * z_minus) + bit(mk, 5) * inv_h2[2] * z_plus)
+            split[w, own] = old + omega * ((acc - b) * d - old)
 
-
-@wp.kernel
-def subtract_gradient(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float),
-                      mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3, per_thread: int):
-    """Helmholtz-Hodge correction u <- u - A G p (cells with mask 0 are left as they are)."""
-    w, i, j, t = wp.tid()
-    for n in range(per_thread):
-        k = t * per_thread + n
-        m = mask[w, i, j, k]
-        if m != 0:
-            u[w, i, j, k] = u[w, i, j, k] - cell_grad(p, m, w, i, j, k, inv_h)
+    return SimpleNamespace(split_in=split_in, split_out=split_out, half_sweep=half_sweep)
 
 
 # ----------------------------------------------------------------------------------------------
