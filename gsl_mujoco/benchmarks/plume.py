@@ -16,6 +16,10 @@ WIND_WORLDS = 16           # nworld of the batched wind throughput measurement (
 NUMPY_POINTS = 8192        # numpy is timed on this many of the points (its rate does not depend on P)
 SKIP_SAMPLE = 4096         # points used to measure the fraction of puff terms the kernel's cutoff skips
 STEPS_PER_REPEAT = 10      # fluid steps per replay of the graphed throughput measurement
+# bytes per cell and SOR iteration that a sweep of the GPU layout must move at least: both half-sweeps
+# read the other colour's p, and their own p, b, 1/diag and FLUID bits, and write their own p
+# (2 x (2 + 2 + 2 + 2 + 0.5 + 2) = 21 B; docs/ROOFLINE.md section 13)
+SOR_BYTES_PER_CELL = 21
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -83,17 +87,23 @@ def _open_plume(cfg, nworld: int, device: str, **kw):
 
 
 def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync, sor_chunk_worlds: int = 0) -> dict:
-    """Median ms of `STEPS_PER_REPEAT` fluid steps of `nworld` worlds replayed from one captured graph."""
+    """Median ms of `STEPS_PER_REPEAT` fluid steps of `nworld` worlds replayed from one captured graph,
+    and of their SOR solves alone (GPU layout), with the bandwidth the solves reached on their
+    SOR_BYTES_PER_CELL (docs/ROOFLINE.md section 13)."""
     import warp as wp
 
     wind = _open_wind(cfg, nworld, device, sor_chunk_worlds=sor_chunk_worlds)
     wind.step()                                        # kernels loaded before the capture
-    with wp.ScopedCapture(device=device) as capture:
-        for _ in range(STEPS_PER_REPEAT):
-            wind.step()
-    ms = _median_ms(lambda: wp.capture_launch(capture.graph), repeats, sync) / STEPS_PER_REPEAT
-    return {"worlds": nworld, "sor_chunk_worlds": sor_chunk_worlds, "ms_per_step": ms,
-            "world_steps_per_s": nworld / (ms * 1e-3)}
+    out = {"worlds": nworld, "sor_chunk_worlds": sor_chunk_worlds}
+    for key, one_step in (("ms_per_step", wind.step), ("sor_ms_per_step", lambda: wind._sor_solve(cfg.sor_iterations))):
+        with wp.ScopedCapture(device=device) as capture:
+            for _ in range(STEPS_PER_REPEAT):
+                one_step()
+        out[key] = _median_ms(lambda: wp.capture_launch(capture.graph), repeats, sync) / STEPS_PER_REPEAT
+    cells = nworld * cfg.grid[0] * cfg.grid[1] * cfg.grid[2]
+    out["world_steps_per_s"] = nworld / (out["ms_per_step"] * 1e-3)
+    out["sor_GB_per_s"] = cells * SOR_BYTES_PER_CELL * cfg.sor_iterations / (out["sor_ms_per_step"] * 1e6)
+    return out
 
 
 def _threaded_control_step(cfg, nworld: int, repeats: int) -> dict:
