@@ -2,10 +2,10 @@
 
 EMGRPlanner.velocity (emgr.py) step for step: the candidates, their planning sensitivities psi of
 Eq. (planner_phi) in one forward call (ForwardModel.predict_on_device), the Gramians
-A_j = gamma_w W_k + psi_j psi_j^T / (4 eps^2), their smallest eigenvalues in one batched call, and the
-choice with its ties and fallback; the drones' velocities are what comes back. For the same inputs
-the velocities are the host planner's up to float64 round-off of the eigenvalues (so a near-tie of
-two candidates may fall the other way).
+A_j = gamma_w W_k + psi_j psi_j^T / (4 eps^2), their smallest eigenvalues in one kernel (sym3.py, Jacobi
+where the host planner calls LAPACK), and the choice with its ties and fallback; the drones'
+velocities are what comes back. For the same inputs the velocities are the host planner's up to
+float64 round-off of the eigenvalues (so a near-tie of two candidates may fall the other way).
 """
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from .emgr import EMGRPlanner, _offsets, _vectors
+from .sym3 import smallest_eigenvalues
 
 __all__ = ["DeviceEMGRPlanner"]
 
@@ -53,7 +54,7 @@ class DeviceEMGRPlanner(EMGRPlanner):
         a = psi_gram
         if gramian is not None:
             a = cfg.gamma_w * packed[:, 6:].reshape(n, 3, 3)[:, None] + psi_gram
-        sigma_min = torch.linalg.eigvalsh(a)[..., 0].clamp(min=0.0)
+        sigma_min = smallest_eigenvalues(a).clamp(min=0.0)
         index = 1.0 / sigma_min.clamp(min=cfg.eps_w)                                  # (n, M)
         info = torch.diagonal(psi_gram, dim1=2, dim2=3).sum(dim=-1)                    # (n, M)
         best = index.min(dim=1, keepdim=True).values

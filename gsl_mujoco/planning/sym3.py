@@ -1,0 +1,90 @@
+"""Smallest eigenvalues of many symmetric 3x3 matrices at once, one Warp thread per matrix.
+
+The EMGR planner of Eq. (planner_phi) needs sigma_min of one Gramian per candidate and drone (~26 per
+drone every step). torch.linalg.eigvalsh hands such batches to cuSOLVER's batched Jacobi solver or
+to a loop over single solves, whose cost and launches depend on the torch build (several are known
+to be slow for small batched matrices); here one kernel runs the cyclic Jacobi method (Golub & Van
+Loan, Matrix Computations, Sec. 8.5) in float64 registers. Jacobi is backward stable: the
+eigenvalues come within a few ulps of |A| of the exact ones, as LAPACK's do.
+"""
+from __future__ import annotations
+
+import contextlib
+
+import torch
+import warp as wp
+
+from ..warp_util import init_warp
+
+__all__ = ["smallest_eigenvalues"]
+
+# Cyclic sweeps over the three off-diagonal pairs. Convergence is quadratic: on random and
+# rank-deficient test matrices 4 sweeps reach float64 round-off (tests/test_sym3.py); 6 leave room.
+SWEEPS = 6
+NEGLIGIBLE = wp.constant(wp.float64(1e-18))
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def _rotate(a: wp.mat33d, p: int, q: int, r: int) -> wp.mat33d:
+    """A with its (p, q) entry zeroed by the Jacobi rotation of the smaller angle, t = tan(angle) =
+    sgn(theta) / (|theta| + sqrt(theta^2 + 1)), theta = (a_qq - a_pp) / (2 a_pq); r is the third index.
+    Only rows and columns p and q change: a_pp - t a_pq, a_qq + t a_pq, and (a_rp, a_rq) turned by
+    the angle. An entry below NEGLIGIBLE of its diagonal pair is left (it moves the eigenvalues by
+    its square over their gap: nothing in float64)."""
+    m = wp.mat33d(a)
+    apq = m[p, q]
+    if wp.abs(apq) > NEGLIGIBLE * (wp.abs(m[p, p]) + wp.abs(m[q, q])):
+        theta = (m[q, q] - m[p, p]) / (wp.float64(2.0) * apq)
+        t = wp.float64(1.0) / (wp.abs(theta) + wp.sqrt(theta * theta + wp.float64(1.0)))
+        if theta < wp.float64(0.0):
+            t = -t
+        c = wp.float64(1.0) / wp.sqrt(t * t + wp.float64(1.0))
+        s = t * c
+        arp = m[r, p]
+        arq = m[r, q]
+        m[p, p] = m[p, p] - t * apq
+        m[q, q] = m[q, q] + t * apq
+        m[p, q] = wp.float64(0.0)
+        m[q, p] = wp.float64(0.0)
+        m[r, p] = c * arp - s * arq
+        m[p, r] = m[r, p]
+        m[r, q] = s * arp + c * arq
+        m[q, r] = m[r, q]
+    return m
+
+
+@wp.kernel
+def _smallest_eigenvalue(a: wp.array(dtype=wp.mat33d), out: wp.array(dtype=wp.float64)):
+    i = wp.tid()
+    m = a[i]
+    m = wp.float64(0.5) * (m + wp.transpose(m))          # symmetric to round-off, as eigvalsh assumes
+    for _ in range(SWEEPS):
+        m = _rotate(m, 0, 1, 2)
+        m = _rotate(m, 0, 2, 1)
+        m = _rotate(m, 1, 2, 0)
+    out[i] = wp.min(wp.min(m[0, 0], m[1, 1]), m[2, 2])
+
+
+_streams: dict = {}
+
+
+def smallest_eigenvalues(a: torch.Tensor) -> torch.Tensor:
+    """The smallest eigenvalue of each symmetric matrix of a (..., 3, 3) tensor, float64 (...), on a's
+    device and, on a GPU, in order on torch's current stream (no host synchronisation)."""
+    if a.shape[-2:] != (3, 3):
+        raise ValueError(f"a has shape {tuple(a.shape)}; expected (..., 3, 3)")
+    init_warp()
+    flat = a.to(torch.float64).reshape(-1, 3, 3).contiguous()
+    out = torch.empty(flat.shape[0], dtype=torch.float64, device=a.device)
+    if flat.shape[0]:
+        device = wp.device_from_torch(a.device)
+        scope = contextlib.nullcontext()
+        if a.is_cuda:
+            stream = _streams.get(a.device) or _streams.setdefault(a.device, wp.stream_from_torch(a.device))
+            scope = wp.ScopedStream(stream, sync_enter=False)
+        with scope:
+            wp.launch(_smallest_eigenvalue, dim=flat.shape[0], device=device,
+                      inputs=[wp.from_torch(flat, dtype=wp.mat33d)], outputs=[wp.from_torch(out)])
+    return out.reshape(a.shape[:-2])
