@@ -1,0 +1,76 @@
+"""Static instruction counts of the GPU fluid step's kernels, without a GPU:
+``python bench/kernel_instructions.py [--arch 90] [--grid 64,32,32]`` prints JSON.
+
+Warp compiles the GPU layout's kernels (wind_kernels.step_kernels and sor_kernels) to PTX for the
+given SM architecture with NVRTC, which ships in warp-lang's wheel. Per kernel: PTX instructions of
+its forward entry, and among them integer divisions and remainders (each tens of instructions in
+SASS; a 64-bit one is emulated), loads and stores. Only instructions are counted, not how often a
+branch runs them; docs/ROOFLINE.md section 18 compares the counts before and after the flat launches.
+"""
+import argparse
+import json
+import re
+import tempfile
+
+import warp as wp
+
+from gsl_mujoco.plume import wind_kernels as K
+from gsl_mujoco.warp_util import init_warp
+
+SKIP = (".reg", ".local", ".shared", ".param", "//", "{", "}")
+
+
+def entry_bodies(ptx: str) -> dict:
+    """{entry name: its body's lines} of the forward entries in a PTX text."""
+    out = {}
+    for m in re.finditer(r"\.entry\s+(\w+)\(", ptx):
+        if "backward" in m.group(1):
+            continue
+        start = ptx.index("{", m.end())
+        depth, i = 0, start
+        while True:
+            depth += {"{": 1, "}": -1}.get(ptx[i], 0)
+            if depth == 0:
+                break
+            i += 1
+        out[m.group(1)] = [ln.strip() for ln in ptx[start:i].splitlines()
+                           if ln.strip().endswith(";") and not ln.strip().startswith(SKIP)]
+    return out
+
+
+def opcode(line: str) -> str:
+    """The instruction of a PTX line, past a predicate guard: 'div.u64', 'ld.global.f32', ..."""
+    parts = line.split()
+    return parts[1] if parts[0].startswith("@") else parts[0]
+
+
+def counts(lines: list) -> dict:
+    ops = [opcode(ln) for ln in lines]
+    return {"instructions": len(ops),
+            "integer_divisions": sum(bool(re.match(r"(div|rem)\.[us]\d+", op)) for op in ops),
+            "loads": sum(op.startswith("ld.") for op in ops),
+            "stores": sum(op.startswith("st.") for op in ops)}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--arch", type=int, default=90, help="SM architecture (90: H100 and H200)")
+    parser.add_argument("--grid", default="64,32,32", help="nx,ny,nz of the plume grid")
+    args = parser.parse_args()
+    init_warp()
+    nx, ny, nz = (int(v) for v in args.grid.split(","))
+    modules = {"step_kernels": K.step_kernels(nx, ny, nz, 1).advect.module,
+               "sor_kernels": K.sor_kernels(nx, ny, nz).half_sweep.module}
+    result = {"arch": f"sm_{args.arch}", "grid": [nx, ny, nz], "warp": wp.__version__, "kernels": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        for group, module in modules.items():
+            for path in wp.compile_aot_module(module, arch=args.arch, module_dir=tmp, use_ptx=True):
+                for name, lines in entry_bodies(open(path).read()).items():
+                    kernel = name.split("__locals__")[-1].split("_cuda_kernel")[0].rsplit("_", 1)[0]
+                    result["kernels"][f"{group}.{kernel}"] = counts(lines)
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
