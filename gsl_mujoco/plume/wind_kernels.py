@@ -185,14 +185,14 @@ def ou_mean_wind(seeds: wp.array(dtype=wp.int32), counter: wp.array(dtype=wp.int
 
 
 @wp.func
-def launch_cell(t: int, nx: int, ny: int, nc: int) -> wp.vec4i:
+def launch_cell(t: int, nx: int, ny: int, nc: int):
     """(w, i, j, c) of thread t of a flat launch over nworld x nx x ny x nc threads,
     t = ((w nx + i) ny + j) nc + c. Called with sizes compiled in as constants (step_kernels,
-    sor_half_sweep), so it costs a few multiplications, where a 4-D launch divides the 64-bit thread
-    index by sizes known only at run time."""
+    sor_kernels), so it costs a few shifts or multiplications, where a 4-D launch divides the 64-bit
+    thread index by sizes known only at run time."""
     row = t // nc
     plane = row // ny
-    return wp.vec4i(plane // nx, plane % nx, row % ny, t % nc)
+    return plane // nx, plane % nx, row % ny, t % nc
 
 
 @functools.lru_cache(maxsize=None)
@@ -210,12 +210,9 @@ def step_kernels(nx: int, ny: int, nz: int, per: int) -> SimpleNamespace:
         """Semi-Lagrangian advection of Eq. (momentum): out(x) = u(x - dt u*) with the backtrace
         velocity u* = u(x) (Euler, rk2 = 0) or u(x - dt/2 u(x)) (RK2, rk2 = 1); trilinear sampling
         clamped to the grid; 0 in obstacles."""
-        q = launch_cell(wp.tid(), nx, ny, nc)
-        w = q[0]
-        i = q[1]
-        j = q[2]
+        w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
         for n in range(per):
-            k = q[3] * per + n
+            k = c * per + n
             v = wp.vec3(0.0)
             if solid[w, i, j, k] == 0:
                 x = cell_centre(i, j, k, h)
@@ -231,22 +228,19 @@ def step_kernels(nx: int, ny: int, nz: int, per: int) -> SimpleNamespace:
         """One Jacobi sweep of the implicit viscous step of Eq. (momentum), (I - nu dt lap) u = u0,
         alpha = nu dt / h^2. Neighbours: obstacle cells u = 0 (no slip), domain faces zero gradient,
         the ground mirrors w (no penetration)."""
-        q = launch_cell(wp.tid(), nx, ny, nc)
-        w = q[0]
-        i = q[1]
-        j = q[2]
+        w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
         n3 = wp.vec3i(nx, ny, nz)
         for n in range(per):
-            k = q[3] * per + n
+            k = c * per + n
             v = wp.vec3(0.0)
             if solid[w, i, j, k] == 0:
-                c = wp.vec3i(i, j, k)
+                cell = wp.vec3i(i, j, k)
                 uc = u[w, i, j, k]
                 acc = wp.vec3(0.0)
                 for d in range(6):
                     a = d // 2
-                    nb_cell = c
-                    nb_cell[a] = c[a] + 2 * (d % 2) - 1
+                    nb_cell = cell
+                    nb_cell[a] = cell[a] + 2 * (d % 2) - 1
                     nb = uc
                     if nb_cell[a] < 0 and a == 2:
                         nb = wp.vec3(uc[0], uc[1], -uc[2])
@@ -265,13 +259,10 @@ def step_kernels(nx: int, ny: int, nz: int, per: int) -> SimpleNamespace:
         u <- keep[k] (u + relax (U(z) - u)), U(z) = shear[k] m with shear[k] = (z_k / z_ref)^alpha_s
         (power-law profile times the OU mean vector m), relax = 1 - exp(-dt / T_f), keep[k] the drag
         factor 1 - c (1 - k / n) of the lowest n levels (1 above); u = 0 inside obstacles. out may alias u."""
-        q = launch_cell(wp.tid(), nx, ny, nc)
-        w = q[0]
-        i = q[1]
-        j = q[2]
+        w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
         m = mean[w]
         for n in range(per):
-            k = q[3] * per + n
+            k = c * per + n
             v = wp.vec3(0.0)
             if solid[w, i, j, k] == 0:
                 v = u[w, i, j, k]
@@ -282,12 +273,9 @@ def step_kernels(nx: int, ny: int, nz: int, per: int) -> SimpleNamespace:
     def divergence(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3,
                    div: wp.array4d(dtype=float)):
         """b = D u of every cell (0 where the mask is 0), the right-hand side of L p = b."""
-        q = launch_cell(wp.tid(), nx, ny, nc)
-        w = q[0]
-        i = q[1]
-        j = q[2]
+        w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
         for n in range(per):
-            k = q[3] * per + n
+            k = c * per + n
             m = mask[w, i, j, k]
             div[w, i, j, k] = wp.where(m == 0, 0.0, divergence_at(u, m, w, i, j, k, inv_h))
 
@@ -295,12 +283,9 @@ def step_kernels(nx: int, ny: int, nz: int, per: int) -> SimpleNamespace:
     def subtract_gradient(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float),
                           mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3):
         """Helmholtz-Hodge correction u <- u - A G p (cells with mask 0 are left as they are)."""
-        q = launch_cell(wp.tid(), nx, ny, nc)
-        w = q[0]
-        i = q[1]
-        j = q[2]
+        w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
         for n in range(per):
-            k = q[3] * per + n
+            k = c * per + n
             m = mask[w, i, j, k]
             if m != 0:
                 u[w, i, j, k] = u[w, i, j, k] - cell_grad(p, m, w, i, j, k, inv_h)
@@ -369,16 +354,16 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
     @wp.kernel(module=module)
     def split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array2d(dtype=float)):
         """At the start of a solve: p and b into the split layout."""
-        q = launch_cell(wp.tid(), nx, ny, nz)
-        c = split_index(q[1], q[2], q[3], part, ny, nz)
-        split[q[0], c] = p[q[0], q[1], q[2], q[3]]
-        split[q[0], 2 * part + c] = b[q[0], q[1], q[2], q[3]]
+        w, i, j, k = launch_cell(wp.tid(), nx, ny, nz)
+        q = split_index(i, j, k, part, ny, nz)
+        split[w, q] = p[w, i, j, k]
+        split[w, 2 * part + q] = b[w, i, j, k]
 
     @wp.kernel(module=module)
     def split_out(split: wp.array2d(dtype=float), p: wp.array4d(dtype=float)):
         """At the end of a solve: p back from the split layout."""
-        q = launch_cell(wp.tid(), nx, ny, nz)
-        p[q[0], q[1], q[2], q[3]] = split[q[0], split_index(q[1], q[2], q[3], part, ny, nz)]
+        w, i, j, k = launch_cell(wp.tid(), nx, ny, nz)
+        p[w, i, j, k] = split[w, split_index(i, j, k, part, ny, nz)]
 
     @wp.kernel(module=module)
     def half_sweep(split: wp.array2d(dtype=float), split_fluid: wp.array2d(dtype=wp.uint8), inv_h2: wp.vec3,
@@ -392,11 +377,7 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
         elsewhere can change only the sign of a zero). Reads 1/diag, b, the FLUID bits and the other
         colour only, ~10 B per cell and half-sweep, all loads issued before the test of 1/diag so
         that none waits for another."""
-        q = launch_cell(wp.tid(), nx, ny, nh)
-        w = q[0]
-        i = q[1]
-        j = q[2]
-        m = q[3]
+        w, i, j, m = launch_cell(wp.tid(), nx, ny, nh)
         own = split_row_start(colour * part + 1, i, j, ny, nh) + m
         other = (1 - colour) * part + 1
         s = (i + j + colour) & 1
