@@ -80,6 +80,7 @@ class SourceDrift:
         self._seeds = wp.zeros(self.nworld, dtype=wp.int32, device=self.device)
         self._obstacles = self._counts = None
         self._steps = 0
+        self._host = None           # position as float64 on the host, until the next step moves it
 
     def reset(self, seeds, sources, obstacles: wp.array, counts: wp.array) -> None:
         """Start at sources (nworld,3), the OU mean; obstacles/counts are the wind's Warp arrays."""
@@ -87,6 +88,7 @@ class SourceDrift:
         src = np.asarray(sources, np.float32).reshape(self.nworld, 3)
         self._home.assign(src)
         self.position.assign(src)
+        self._host = src.astype(np.float64)
         self._obstacles, self._counts = obstacles, counts
         self._steps = 0
 
@@ -98,9 +100,14 @@ class SourceDrift:
             self.position, self._home, self._seeds, self._steps, decay, noise, wp.vec3(*DRIFT_AXES),
             wp.vec3(*self.cfg.domain), self._obstacles, self._counts])
         self._steps += 1
+        self._host = None
 
     def numpy(self) -> np.ndarray:
-        return self.position.numpy().astype(np.float64)
+        """position (nworld, 3) float64 [m]; copied from the device only after a step moved it (a
+        source that does not drift is never read back)."""
+        if self._host is None:
+            self._host = self.position.numpy().astype(np.float64)
+        return self._host.copy()
 
 
 class PlumeWorld:
