@@ -15,7 +15,8 @@ export OMP_NUM_THREADS=2
 start_log run.log
 python3 -c "import torch, numpy, warp; print('torch', torch.__version__, 'numpy', numpy.__version__, 'warp', warp.__version__)" >> "$LOG" 2>&1
 for s in $STEPS; do case $s in
-  tests) step tests 150 python3 -m pytest -q -p no:cacheprovider tests/test_estimators_devices.py tests/test_plume_devices.py ;;
+  tests) step tests 150 python3 -m pytest -q -p no:cacheprovider tests/test_estimators_devices.py tests/test_plume_devices.py \
+          tests/test_sym3.py ;;
   estimation) step estimation 170 $G bench estimation --device cuda --forward-backend warp \
           --worlds "${ESTIMATION_WORLDS:-16,128,1024,4096}" --repeats 5 --json "$OUT/estimation_warp.json" ;;
   sor_chunks) step sor_chunks 150 $G bench plume --device cuda --graph-worlds "${CHUNK_WORLDS:-128,1024}" \
