@@ -1,7 +1,8 @@
 """The CPU layout of the Helmholtz-Hodge projection (wind.py step 4) as native C++ loops, one per
 world (Warp's func_native): b = D u, the red-black SOR on L p = b, and u <- u - A G p. They make the
 updates of wind_kernels.step_kernels' divergence and subtract_gradient and of sor_kernels' half_sweep,
-in the same order and with the same float32 arithmetic, so the fields are bit-identical to the GPU path's (tests/test_wind.py).
+in the same order and with the same float32 arithmetic, so the fields are bit-identical to the GPU
+path's (tests/test_wind.py).
 
 Why native: Warp's CPU code indexes arrays through run-time strides, which keeps the compiler from
 vectorising. Here the divergence and the gradient correction run over whole x-planes as flat,
