@@ -1,12 +1,15 @@
 """Every Warp module that a GPU run launches on CUDA compiles for the H100/H200's sm_90 with NVRTC,
 which Warp's wheel carries: a CUDA-only compile error shows here, on a machine without a GPU (the
 CPU tests compile the same kernels with Clang). The native modules (`forward_native`, `w1_native`)
-are CPU-only by design and not listed."""
+are CPU-only by design and not listed. The fluid step's kernels, made per grid, find their cells
+without integer division."""
 import importlib
 
 import pytest
 import warp as wp
 
+from gsl_mujoco.benchmarks._ptx import counts, entry_bodies
+from gsl_mujoco.plume import wind_kernels
 from gsl_mujoco.warp_util import init_warp
 
 init_warp()
@@ -19,6 +22,7 @@ CUDA_MODULES = [
     "gsl_mujoco.estimation.forward_kernels",  # the estimators' forward model and fused MLE scores
     "gsl_mujoco.estimation.mle_device",       # the MLE's search on the card
     "gsl_mujoco.philox",                      # the per-world random streams
+    "gsl_mujoco.planning.sym3",               # the planner's eigenvalues
     "gsl_mujoco.vehicle.mjwarp_backend",      # the quadrotors under MuJoCo Warp
 ]
 
@@ -28,3 +32,17 @@ def test_module_compiles_for_sm90(name, tmp_path):
     module = importlib.import_module(name)
     wp.compile_aot_module(module, arch=90, module_dir=str(tmp_path))
     assert list(tmp_path.glob("*.sm90.cubin")) or list(tmp_path.glob("*.ptx")), f"{name}: no CUDA binary written"
+
+
+def test_fluid_step_kernels_compile_and_divide_only_on_warps_untaken_branch(tmp_path):
+    """The flat launches of step_kernels and sor_kernels (the paper's 64x32x32 grid, one cell per thread)
+    keep only the 2 integer divisions of Warp's launch_coord branch for coord_mult > 1; a 4-D launch had
+    8-14 (bench/kernel_instructions.py)."""
+    per_grid = [wind_kernels.step_kernels(64, 32, 32, 1).advect.module,
+                wind_kernels.sor_kernels(64, 32, 32).half_sweep.module]
+    entries = {}
+    for module in per_grid:
+        for path in wp.compile_aot_module(module, arch=90, module_dir=str(tmp_path), use_ptx=True):
+            entries.update(entry_bodies(path.read_text()))
+    assert len(entries) == 8
+    assert {name: counts(lines)["integer_divisions"] for name, lines in entries.items()} == dict.fromkeys(entries, 2)
