@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from .wind_kernels import split_part
+
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
 # Shapes and strides of one world (the arrays are contiguous) and the decoding of a face-mask bit.
@@ -239,7 +241,6 @@ def sor_scratch(nworld: int, grid: tuple, device: str, mask_dtype=wp.int32) -> t
     """The colour-split scratch of the SOR (sor_solve_planes, wind_kernels.sor_kernels): p, b and
     1/diag of both colours (float) and the face mask of both (mask_dtype: int32 here, the FLUID bits
     in uint8 on a GPU), each colour nx ny ceil(nz / 2) cells between two guards, zeroed."""
-    nx, ny, nz = grid
-    part = nx * ny * ((nz + 1) // 2) + 2
+    part = split_part(*grid)
     return (wp.zeros((nworld, 6 * part), dtype=float, device=device),
             wp.zeros((nworld, 2 * part), dtype=mask_dtype, device=device))

@@ -312,6 +312,11 @@ def sor_inverse_diagonal(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, inv_
 # flat row of 6 parts (p of colour 0 and 1, b of each, 1/diag of each), each part a guard, nx ny nh
 # cells (nh = ceil(nz / 2)) and a guard; the face mask likewise in 2 parts. Cell (i, j, k) is of colour
 # c = (i + j + k) & 1 and sits in row split_row(j) of its colour's plane i, at k // 2 (split_index).
+def split_part(nx: int, ny: int, nz: int) -> int:
+    """Entries of one part of the split layout: a colour's nx ny ceil(nz / 2) cells and two guards."""
+    return nx * ny * ((nz + 1) // 2) + 2
+
+
 @wp.func
 def split_row(j: int, ny: int) -> int:
     """The rows of even j first, then those of odd j (projection_cpu._SPLIT's ROW)."""
@@ -348,7 +353,7 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
     """The GPU layout's SOR kernels for an nx x ny x nz grid, flat launches with the sizes compiled in
     (launch_cell): split_in and split_out over every cell, half_sweep over the cells of one colour."""
     nh = (nz + 1) // 2
-    part = nx * ny * nh + 2
+    part = split_part(nx, ny, nz)
     module = f"{__name__}.sor_{nx}x{ny}x{nz}"
 
     @wp.kernel(module=module)
