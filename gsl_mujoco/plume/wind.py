@@ -109,6 +109,7 @@ class WindField:
         self._cpu_layout = layout == "cpu"
         self._per = nz if self._cpu_layout else 1
         self._kernels = K.step_kernels(nx, ny, nz, self._per)       # launched over self._threads() threads
+        self._sor = None if self._cpu_layout else K.sor_kernels(nx, ny, nz)
         # the SOR's colour-split scratch (wind_kernels.split_index); the GPU keeps the mask's FLUID bits in uint8
         self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
         self._sor_split = CPU.sor_scratch(W, cfg.grid, dev, wp.int32 if self._cpu_layout else wp.uint8)
@@ -321,7 +322,6 @@ class WindField:
                               self._inv_h2, cfg.sor_omega, iterations], device=dev)
             return
         nx, ny, nz = cfg.grid
-        sor = K.sor_kernels(nx, ny, nz)
         arrays = (self.pressure, self._rhs, *self._sor_split)
         chunk = self.sor_chunk_worlds
         parts = ([arrays] if not chunk or chunk >= self.nworld else        # views only where chunks are asked
@@ -329,12 +329,12 @@ class WindField:
         for pressure, rhs, split, fluid in parts:
             n = pressure.shape[0]
             cells = n * nx * ny * nz
-            wp.launch(sor.split_in, dim=cells, inputs=[pressure, rhs, split], device=dev)
+            wp.launch(self._sor.split_in, dim=cells, inputs=[pressure, rhs, split], device=dev)
             for _ in range(iterations):
                 for colour in (0, 1):
-                    wp.launch(sor.half_sweep, dim=n * nx * ny * ((nz + 1) // 2),   # a thread per cell of a colour
+                    wp.launch(self._sor.half_sweep, dim=n * nx * ny * ((nz + 1) // 2),   # a thread per cell of a colour
                               inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour], device=dev)
-            wp.launch(sor.split_out, dim=cells, inputs=[split, pressure], device=dev)
+            wp.launch(self._sor.split_out, dim=cells, inputs=[split, pressure], device=dev)
 
     def _threads(self) -> int:
         """Threads of a flat launch of the step kernels: nworld nx ny (nz / per)."""
