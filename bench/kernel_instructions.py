@@ -23,15 +23,22 @@ def main() -> int:
     parser.add_argument("--arch", type=int, default=90, help="SM architecture (90: H100 and H200)")
     parser.add_argument("--grid", default="64,32,32", help="nx,ny,nz of the plume grid")
     args = parser.parse_args()
-    init_warp()
-    nx, ny, nz = (int(v) for v in args.grid.split(","))
+    init_warp()                                   # quiet: stdout carries the JSON only
+    try:
+        nx, ny, nz = (int(v) for v in args.grid.split(","))
+        if min(nx, ny, nz) < 1:
+            raise ValueError
+    except ValueError:
+        parser.error(f"--grid = {args.grid!r}: expected three positive integers nx,ny,nz (e.g. 64,32,32)")
+    if args.arch not in wp.get_cuda_supported_archs():
+        parser.error(f"--arch = {args.arch}: NVRTC here compiles for {sorted(wp.get_cuda_supported_archs())}")
     modules = {"step_kernels": K.step_kernels(nx, ny, nz, 1).advect.module,
                "sor_kernels": K.sor_kernels(nx, ny, nz).half_sweep.module}
     result = {"arch": f"sm_{args.arch}", "grid": [nx, ny, nz], "warp": wp.__version__, "kernels": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for group, module in modules.items():
             for path in wp.compile_aot_module(module, arch=args.arch, module_dir=tmp, use_ptx=True):
-                for name, lines in entry_bodies(open(path).read()).items():
+                for name, lines in entry_bodies(path.read_text()).items():
                     kernel = name.split("__locals__")[-1].split("_cuda_kernel")[0].rsplit("_", 1)[0]
                     result["kernels"][f"{group}.{kernel}"] = counts(lines)
     print(json.dumps(result, indent=1))
