@@ -72,7 +72,8 @@ _streams: dict = {}
 
 def smallest_eigenvalues(a: torch.Tensor) -> torch.Tensor:
     """The smallest eigenvalue of each symmetric matrix of a (..., 3, 3) tensor, float64 (...), on a's
-    device and, on a GPU, in order on torch's current stream (no host synchronisation)."""
+    device and, on a GPU, in order on torch's stream there (the one current at the first call, kept as
+    the forward model keeps its own; no host synchronisation)."""
     if a.shape[-2:] != (3, 3):
         raise ValueError(f"a has shape {tuple(a.shape)}; expected (..., 3, 3)")
     init_warp()
