@@ -35,14 +35,17 @@ def test_module_compiles_for_sm90(name, tmp_path):
 
 
 def test_fluid_step_kernels_compile_and_divide_only_on_warps_untaken_branch(tmp_path):
-    """The flat launches of step_kernels and sor_kernels (the paper's 64x32x32 grid, one cell per thread)
-    keep only the 2 integer divisions of Warp's launch_coord branch for coord_mult > 1; a 4-D launch had
-    8-14 (bench/kernel_instructions.py)."""
+    """The flat launches of step_kernels and sor_kernels (the paper's 64x32x32 grid) keep only the 2
+    integer divisions of Warp's launch_coord branch for coord_mult > 1; a 4-D launch had 8-14. The
+    half-sweep, a thread per vec4 group of 4 cells, spends under 120 PTX instructions per cell; a
+    thread per cell spent 264 (bench/kernel_instructions.py)."""
     per_grid = [wind_kernels.step_kernels(64, 32, 32, 1).advect.module,
                 wind_kernels.sor_kernels(64, 32, 32).half_sweep.module]
     entries = {}
     for module in per_grid:
         for path in wp.compile_aot_module(module, arch=90, module_dir=str(tmp_path), use_ptx=True):
             entries.update(entry_bodies(path.read_text()))
-    assert len(entries) == 8
+    assert len(entries) == 9
     assert {name: counts(lines)["integer_divisions"] for name, lines in entries.items()} == dict.fromkeys(entries, 2)
+    (sweep,) = [lines for name, lines in entries.items() if "half_sweep" in name]
+    assert counts(sweep)["instructions"] / 4 < 120

@@ -237,10 +237,9 @@ def subtract_gradient_planes(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=f
     _gradient_world(u, p, mask, inv_h, wp.tid())
 
 
-def sor_scratch(nworld: int, grid: tuple, device: str, mask_dtype=wp.int32) -> tuple:
-    """The colour-split scratch of the SOR (sor_solve_planes, wind_kernels.sor_kernels): p, b and
-    1/diag of both colours (float) and the face mask of both (mask_dtype: int32 here, the FLUID bits
-    in uint8 on a GPU), each colour nx ny ceil(nz / 2) cells between two guards, zeroed."""
+def sor_scratch(nworld: int, grid: tuple, device: str) -> tuple:
+    """The colour-split scratch of sor_solve_planes: p, b and 1/diag of both colours (float) and the
+    face mask of both (int32), each colour nx ny ceil(nz / 2) cells between two guards, zeroed."""
     part = split_part(*grid)
     return (wp.zeros((nworld, 6 * part), dtype=float, device=device),
-            wp.zeros((nworld, 2 * part), dtype=mask_dtype, device=device))
+            wp.zeros((nworld, 2 * part), dtype=wp.int32, device=device))

@@ -110,9 +110,9 @@ class WindField:
         self._per = nz if self._cpu_layout else 1
         self._kernels = K.step_kernels(nx, ny, nz, self._per)       # launched over self._threads() threads
         self._sor = None if self._cpu_layout else K.sor_kernels(nx, ny, nz)
-        # the SOR's colour-split scratch (wind_kernels.split_index); the GPU keeps the mask's FLUID bits in uint8
+        # the SOR's colour-split scratch: the CPU layout's (projection_cpu) or the GPU's in vec4 groups (wind_kernels)
         self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
-        self._sor_split = CPU.sor_scratch(W, cfg.grid, dev, wp.int32 if self._cpu_layout else wp.uint8)
+        self._sor_split = (CPU if self._cpu_layout else K).sor_scratch(W, cfg.grid, dev)
         # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
         z = (np.arange(nz) + 0.5) * dz
         k = np.arange(nz)
@@ -177,8 +177,8 @@ class WindField:
             wp.launch(CPU.sor_split_static, dim=self.nworld, inputs=[self._mask, self._inv_diag, *self._sor_split],
                       device=self.device)
         else:
-            wp.launch(K.sor_split_static, dim=self.shape, inputs=[self._mask, self._inv_diag, *self._sor_split],
-                      device=self.device)
+            wp.launch(self._sor.split_static, dim=self._sor_threads(self.nworld),
+                      inputs=[self._mask, self._inv_diag, *self._sor_split], device=self.device)
         self.velocity.zero_()
         self.pressure.zero_()
         self._force(self.velocity, 1.0, self._no_drag)    # u = forced power-law profile, 0 in obstacles
@@ -312,7 +312,7 @@ class WindField:
         """`iterations` red-black SOR sweeps of L p = b (p = self.pressure, b = self._rhs) from the p it
         holds, in the colour-split layout: one native loop per world on the CPU, on a GPU p and b split,
         one launch per colour and p merged back. On a GPU the split arrays a sweep reads (13 B per cell,
-        0.85 MB per world) stay in the card's L2 (50 MB on an H100) for a few dozen worlds only, so with
+        0.85 MB per world at 64x32x32) stay in the card's L2 (50 MB on an H100) for a few dozen worlds only, so with
         sor_chunk_worlds = n the 2 * iterations launches run for n worlds at a time, from L2 rather than
         DRAM (docs/ROOFLINE.md section 14); the worlds are independent, so the bits do not change."""
         cfg, dev = self.cfg, self.device
@@ -321,20 +321,24 @@ class WindField:
                       inputs=[self.pressure, self._rhs, self._mask, *self._sor_split,
                               self._inv_h2, cfg.sor_omega, iterations], device=dev)
             return
-        nx, ny, nz = cfg.grid
         arrays = (self.pressure, self._rhs, *self._sor_split)
         chunk = self.sor_chunk_worlds
         parts = ([arrays] if not chunk or chunk >= self.nworld else        # views only where chunks are asked
                  [tuple(a[lo:min(lo + chunk, self.nworld)] for a in arrays) for lo in range(0, self.nworld, chunk)])
         for pressure, rhs, split, fluid in parts:
-            n = pressure.shape[0]
-            cells = n * nx * ny * nz
-            wp.launch(self._sor.split_in, dim=cells, inputs=[pressure, rhs, split], device=dev)
+            threads = self._sor_threads(pressure.shape[0])
+            wp.launch(self._sor.split_in, dim=threads, inputs=[pressure, rhs, split], device=dev)
             for _ in range(iterations):
                 for colour in (0, 1):
-                    wp.launch(self._sor.half_sweep, dim=n * nx * ny * ((nz + 1) // 2),   # a thread per cell of a colour
+                    wp.launch(self._sor.half_sweep, dim=threads,
                               inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour], device=dev)
-            wp.launch(self._sor.split_out, dim=cells, inputs=[split, pressure], device=dev)
+            wp.launch(self._sor.split_out, dim=threads, inputs=[split, pressure], device=dev)
+
+    def _sor_threads(self, nworld: int) -> int:
+        """Threads of a launch of the GPU layout's SOR kernels over nworld worlds: a group of 4 cells of a
+        colour's row each (wind_kernels.sor_kernels)."""
+        nx, ny, nz = self.cfg.grid
+        return nworld * nx * ny * K.sor_groups(nz)
 
     def _threads(self) -> int:
         """Threads of a flat launch of the step kernels: nworld nx ny (nz / per)."""

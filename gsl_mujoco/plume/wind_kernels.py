@@ -308,12 +308,13 @@ def sor_inverse_diagonal(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, inv_
     inv_diag[w, i, j, k] = inverse_diagonal(mask[w, i, j, k], inv_h2)
 
 
-# The colour-split layout of the SOR (projection_cpu._SPLIT, shared by both launch layouts): per world a
-# flat row of 6 parts (p of colour 0 and 1, b of each, 1/diag of each), each part a guard, nx ny nh
-# cells (nh = ceil(nz / 2)) and a guard; the face mask likewise in 2 parts. Cell (i, j, k) is of colour
-# c = (i + j + k) & 1 and sits in row split_row(j) of its colour's plane i, at k // 2 (split_index).
+# The colour-split layout of the CPU layout's SOR (projection_cpu._SPLIT): per world a flat row of 6
+# parts (p of colour 0 and 1, b of each, 1/diag of each), each part a guard, nx ny nh cells
+# (nh = ceil(nz / 2)) and a guard; the face mask likewise in 2 parts. Cell (i, j, k) is of colour
+# c = (i + j + k) & 1 and sits in row split_row(j) of its colour's plane i, at k // 2. The GPU layout
+# (sor_kernels) keeps the same order with each row padded to whole groups of 4 cells (vec4).
 def split_part(nx: int, ny: int, nz: int) -> int:
-    """Entries of one part of the split layout: a colour's nx ny ceil(nz / 2) cells and two guards."""
+    """Entries of one part of the CPU layout's split: a colour's nx ny ceil(nz / 2) cells and two guards."""
     return nx * ny * ((nz + 1) // 2) + 2
 
 
@@ -323,87 +324,144 @@ def split_row(j: int, ny: int) -> int:
     return (j & 1) * ((ny + 1) // 2) + (j >> 1)
 
 
-@wp.func
-def split_row_start(base: int, i: int, j: int, ny: int, nh: int) -> int:
-    """Where row (i, j) of a colour starts, that colour's entries starting at `base` (its part and
-    guard): its plane, then its row, each row nh = ceil(nz / 2) cells long."""
-    return base + (i * ny + split_row(j, ny)) * nh
+def sor_groups(nz: int) -> int:
+    """Groups of 4 cells (a vec4) in a colour's row of the GPU layout: ceil(ceil(nz / 2) / 4)."""
+    return ((nz + 1) // 2 + 3) // 4
+
+
+def sor_scratch(nworld: int, grid: tuple, device: str) -> tuple:
+    """The GPU layout's SOR scratch (sor_kernels), zeroed: per world 6 parts of vec4 groups (p, b and
+    1/diag of each colour), each part nx ny sor_groups(nz) groups between two guard groups, and the
+    FLUID bits (0-5) of 4 cells per uint32 (byte t: cell t of the group) in 2 parts alike."""
+    nx, ny, nz = grid
+    part = nx * ny * sor_groups(nz) + 2
+    return (wp.zeros((nworld, 6 * part), dtype=wp.vec4, device=device),
+            wp.zeros((nworld, 2 * part), dtype=wp.uint32, device=device))
 
 
 @wp.func
-def split_index(i: int, j: int, k: int, part: int, ny: int, nz: int) -> int:
-    """Where cell (i, j, k) sits in a world's row of parts of `part` entries: its colour's part, then
-    the guard, its plane, its row and k // 2."""
-    return split_row_start(((i + j + k) & 1) * part + 1, i, j, ny, (nz + 1) // 2) + k // 2
-
-
-@wp.kernel
-def sor_split_static(mask: wp.array4d(dtype=wp.int32), inv_diag: wp.array4d(dtype=float),
-                     split: wp.array2d(dtype=float), split_fluid: wp.array2d(dtype=wp.uint8)):
-    """Once per reset (GPU layout): 1/diag and the FLUID bits (0-5) of the face mask into the split layout."""
-    w, i, j, k = wp.tid()
-    part = split_fluid.shape[1] // 2
-    q = split_index(i, j, k, part, mask.shape[2], mask.shape[3])
-    split[w, 4 * part + q] = inv_diag[w, i, j, k]
-    split_fluid[w, q] = wp.uint8(mask[w, i, j, k] & 63)
+def fluid_weight(bits: wp.uint32, face: int, inv_h2: float) -> float:
+    """1 / h^2 where face `face` (0-5) of bits is FLUID, else 0: the same value as bit(m, d) * inv_h2."""
+    return wp.where((bits & (wp.uint32(1) << wp.uint32(face))) != wp.uint32(0), inv_h2, 0.0)
 
 
 @functools.lru_cache(maxsize=None)
 def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
     """The GPU layout's SOR kernels for an nx x ny x nz grid, flat launches with the sizes compiled in
-    (launch_cell): split_in and split_out over every cell, half_sweep over the cells of one colour."""
-    nh = (nz + 1) // 2
-    part = split_part(nx, ny, nz)
+    (launch_cell), one thread per group of 4 cells of a colour's row (sor_scratch): split_static (once
+    per reset), split_in and split_out (per solve) move the 8 cells k = 8 r .. 8 r + 7 of both colours,
+    half_sweep updates the 4 cells of one colour. A group is one vec4 per array, so its loads share
+    one address computation: ~96 PTX instructions per cell and half-sweep, where a thread per cell
+    needed 264 (bench/kernel_instructions.py)."""
+    nq = sor_groups(nz)
+    part = nx * ny * nq + 2
     module = f"{__name__}.sor_{nx}x{ny}x{nz}"
 
+    @wp.func
+    def group(colour: int, i: int, j: int, r: int) -> int:
+        """Where group r of row (i, j) of a colour sits in a world's row of parts: its part, the guard,
+        its plane, its row (split_row), r."""
+        return colour * part + 1 + (i * ny + split_row(j, ny)) * nq + r
+
     @wp.kernel(module=module)
-    def split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array2d(dtype=float)):
+    def split_static(mask: wp.array4d(dtype=wp.int32), inv_diag: wp.array4d(dtype=float),
+                     split: wp.array2d(dtype=wp.vec4), fluid: wp.array2d(dtype=wp.uint32)):
+        """Once per reset: 1/diag and the FLUID bits of the face mask into the split layout (0 for the
+        padding cells k >= nz: never updated)."""
+        w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
+        for colour in range(2):
+            s = (i + j + colour) & 1
+            d = wp.vec4(0.0)
+            bits = wp.uint32(0)
+            for t in range(4):
+                k = 8 * r + 2 * t + s
+                if k < nz:
+                    d[t] = inv_diag[w, i, j, k]
+                    bits = bits | (wp.uint32(mask[w, i, j, k] & 63) << wp.uint32(8 * t))
+            q = group(colour, i, j, r)
+            split[w, 4 * part + q] = d
+            fluid[w, q] = bits
+
+    @wp.kernel(module=module)
+    def split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array2d(dtype=wp.vec4)):
         """At the start of a solve: p and b into the split layout."""
-        w, i, j, k = launch_cell(wp.tid(), nx, ny, nz)
-        q = split_index(i, j, k, part, ny, nz)
-        split[w, q] = p[w, i, j, k]
-        split[w, 2 * part + q] = b[w, i, j, k]
+        w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
+        for colour in range(2):
+            s = (i + j + colour) & 1
+            pv = wp.vec4(0.0)
+            bv = wp.vec4(0.0)
+            for t in range(4):
+                k = 8 * r + 2 * t + s
+                if k < nz:
+                    pv[t] = p[w, i, j, k]
+                    bv[t] = b[w, i, j, k]
+            q = group(colour, i, j, r)
+            split[w, q] = pv
+            split[w, 2 * part + q] = bv
 
     @wp.kernel(module=module)
-    def split_out(split: wp.array2d(dtype=float), p: wp.array4d(dtype=float)):
+    def split_out(split: wp.array2d(dtype=wp.vec4), p: wp.array4d(dtype=float)):
         """At the end of a solve: p back from the split layout."""
-        w, i, j, k = launch_cell(wp.tid(), nx, ny, nz)
-        p[w, i, j, k] = split[w, split_index(i, j, k, part, ny, nz)]
+        w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
+        for colour in range(2):
+            s = (i + j + colour) & 1
+            pv = split[w, group(colour, i, j, r)]
+            for t in range(4):
+                k = 8 * r + 2 * t + s
+                if k < nz:
+                    p[w, i, j, k] = pv[t]
 
     @wp.kernel(module=module)
-    def half_sweep(split: wp.array2d(dtype=float), split_fluid: wp.array2d(dtype=wp.uint8), inv_h2: wp.vec3,
+    def half_sweep(split: wp.array2d(dtype=wp.vec4), fluid: wp.array2d(dtype=wp.uint32), inv_h2: wp.vec3,
                    omega: float, colour: int):
         """One colour of a red-black SOR sweep of L p = b (Young 1971) in the split layout:
-        p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p). Thread (w, i, j, m) updates the cell
-        k = 2 m + s, s = (i + j + colour) & 1. Its +-x and +-y neighbours are cell m of the other
-        colour's neighbouring rows (indices clamped; a clamped one has weight 0), its -z and +z
-        neighbours cells m - 1 + s and m + s of the other colour's row: the arithmetic of
-        projection_cpu._SOLVE, so both layouts give the same fields (a weight-0 neighbour read
-        elsewhere can change only the sign of a zero). Reads 1/diag, b, the FLUID bits and the other
-        colour only, ~10 B per cell and half-sweep, all loads issued before the test of 1/diag so
-        that none waits for another."""
-        w, i, j, m = launch_cell(wp.tid(), nx, ny, nh)
-        own = split_row_start(colour * part + 1, i, j, ny, nh) + m
-        other = (1 - colour) * part + 1
+        p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p) for the 4 cells m = 4 r + t of group r,
+        k = 2 m + s, s = (i + j + colour) & 1. Their +-x and +-y neighbours are the same group of the
+        other colour's neighbouring rows (indices clamped; a clamped one has weight 0), their -z and +z
+        neighbours cells m - 1 + s and m + s of the other colour's row: that group and, for the cell
+        at its end, the last cell of the group before (s = 0) or the first of the group after (s = 1).
+        The arithmetic of projection_cpu._SOLVE, so both layouts give the same fields (a weight-0
+        neighbour read elsewhere can change only the sign of a zero). Reads 1/diag, b, the FLUID bits
+        and the other colour only, ~10 B per cell."""
+        w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
+        own = group(colour, i, j, r)
+        other = 1 - colour
         s = (i + j + colour) & 1
-        start = split_row_start(other, i, j, ny, nh)
+        bits = fluid[w, own]
         d = split[w, 4 * part + own]
-        mk = int(split_fluid[w, own])
-        x_minus = split[w, split_row_start(other, wp.max(i - 1, 0), j, ny, nh) + m]
-        x_plus = split[w, split_row_start(other, wp.min(i + 1, nx - 1), j, ny, nh) + m]
-        y_minus = split[w, split_row_start(other, i, wp.max(j - 1, 0), ny, nh) + m]
-        y_plus = split[w, split_row_start(other, i, wp.min(j + 1, ny - 1), ny, nh) + m]
-        z_minus = split[w, start + m - 1 + s]
-        z_plus = split[w, start + m + s]
         old = split[w, own]
         b = split[w, 2 * part + own]
-        if d > 0.0:
-            acc = (((((bit(mk, 0) * inv_h2[0] * x_minus + bit(mk, 1) * inv_h2[0] * x_plus)
-                      + bit(mk, 2) * inv_h2[1] * y_minus) + bit(mk, 3) * inv_h2[1] * y_plus)
-                    + bit(mk, 4) * inv_h2[2] * z_minus) + bit(mk, 5) * inv_h2[2] * z_plus)
-            split[w, own] = old + omega * ((acc - b) * d - old)
+        x_minus = split[w, group(other, wp.max(i - 1, 0), j, r)]
+        x_plus = split[w, group(other, wp.min(i + 1, nx - 1), j, r)]
+        y_minus = split[w, group(other, i, wp.max(j - 1, 0), r)]
+        y_plus = split[w, group(other, i, wp.min(j + 1, ny - 1), r)]
+        z_row = group(other, i, j, r)
+        z_same = split[w, z_row]
+        z_end = split[w, z_row - 1 + 2 * s]          # the group before (s = 0) or after (s = 1)
+        new = old
+        for t in range(4):
+            cell = bits >> wp.uint32(8 * t)
+            if s == 0:
+                z_plus = z_same[t]
+                if t == 0:
+                    z_minus = z_end[3]
+                else:
+                    z_minus = z_same[t - 1]
+            else:
+                z_minus = z_same[t]
+                if t == 3:
+                    z_plus = z_end[0]
+                else:
+                    z_plus = z_same[t + 1]
+            if d[t] > 0.0:
+                acc = (((((fluid_weight(cell, 0, inv_h2[0]) * x_minus[t] + fluid_weight(cell, 1, inv_h2[0]) * x_plus[t])
+                          + fluid_weight(cell, 2, inv_h2[1]) * y_minus[t]) + fluid_weight(cell, 3, inv_h2[1]) * y_plus[t])
+                        + fluid_weight(cell, 4, inv_h2[2]) * z_minus) + fluid_weight(cell, 5, inv_h2[2]) * z_plus)
+                new[t] = old[t] + omega * ((acc - b[t]) * d[t] - old[t])
+        split[w, own] = new
 
-    return SimpleNamespace(split_in=split_in, split_out=split_out, half_sweep=half_sweep)
+    return SimpleNamespace(split_static=split_static, split_in=split_in, split_out=split_out,
+                           half_sweep=half_sweep)
 
 
 # ----------------------------------------------------------------------------------------------
