@@ -312,7 +312,7 @@ def sor_inverse_diagonal(mask: wp.array4d(dtype=wp.int32), inv_h2: wp.vec3, inv_
 # parts (p of colour 0 and 1, b of each, 1/diag of each), each part a guard, nx ny nh cells
 # (nh = ceil(nz / 2)) and a guard; the face mask likewise in 2 parts. Cell (i, j, k) is of colour
 # c = (i + j + k) & 1 and sits in row split_row(j) of its colour's plane i, at k // 2. The GPU layout
-# (sor_kernels) keeps the same order with each row padded to whole groups of 4 cells (vec4).
+# is sor_scratch's.
 def split_part(nx: int, ny: int, nz: int) -> int:
     """Entries of one part of the CPU layout's split: a colour's nx ny ceil(nz / 2) cells and two guards."""
     return nx * ny * ((nz + 1) // 2) + 2
@@ -324,18 +324,28 @@ def split_row(j: int, ny: int) -> int:
     return (j & 1) * ((ny + 1) // 2) + (j >> 1)
 
 
+# The GPU layout's SOR scratch: colour c's cells of row (i, j) are m = 0 .. nh - 1 (k = 2 m + s,
+# s = (i + j + c) & 1), in groups of 4, cell m = 4 r + t being entry [t, q] with q = the group's index,
+# so that the 4 cells of a thread share one index and consecutive threads read consecutive words.
+SOR_GUARD = 32                                  # guard groups at each end of a part: 128-B aligned parts
+
+
 def sor_groups(nz: int) -> int:
-    """Groups of 4 cells (a vec4) in a colour's row of the GPU layout: ceil(ceil(nz / 2) / 4)."""
+    """Groups of 4 cells in a colour's row of the GPU layout: ceil(ceil(nz / 2) / 4)."""
     return ((nz + 1) // 2 + 3) // 4
 
 
+def sor_part(nx: int, ny: int, nz: int) -> int:
+    """Groups in one part of the GPU layout: a colour's nx ny sor_groups(nz) groups between two guards."""
+    return nx * ny * sor_groups(nz) + 2 * SOR_GUARD
+
+
 def sor_scratch(nworld: int, grid: tuple, device: str) -> tuple:
-    """The GPU layout's SOR scratch (sor_kernels), zeroed: per world 6 parts of vec4 groups (p, b and
-    1/diag of each colour), each part nx ny sor_groups(nz) groups between two guard groups, and the
-    FLUID bits (0-5) of 4 cells per uint32 (byte t: cell t of the group) in 2 parts alike."""
-    nx, ny, nz = grid
-    part = nx * ny * sor_groups(nz) + 2
-    return (wp.zeros((nworld, 6 * part), dtype=wp.vec4, device=device),
+    """The GPU layout's SOR scratch (sor_kernels), zeroed: per world and cell t of a group, 6 parts
+    (p, b and 1/diag of each colour) of sor_part groups, and per group the FLUID bits (0-5) of its 4
+    cells in one uint32 (byte t: cell t), in 2 parts alike."""
+    part = sor_part(*grid)
+    return (wp.zeros((nworld, 4, 6 * part), dtype=float, device=device),
             wp.zeros((nworld, 2 * part), dtype=wp.uint32, device=device))
 
 
@@ -350,69 +360,62 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
     """The GPU layout's SOR kernels for an nx x ny x nz grid, flat launches with the sizes compiled in
     (launch_cell), one thread per group of 4 cells of a colour's row (sor_scratch): split_static (once
     per reset), split_in and split_out (per solve) move the 8 cells k = 8 r .. 8 r + 7 of both colours,
-    half_sweep updates the 4 cells of one colour. A group is one vec4 per array, so its loads share
-    one address computation: ~96 PTX instructions per cell and half-sweep, where a thread per cell
-    needed 264 (bench/kernel_instructions.py)."""
+    half_sweep updates the 4 cells of one colour. The cells of a group share one index, so a thread
+    computes 6 indices for its 4 cells' 38 loads, where a thread per cell computed 10 for 10
+    (bench/kernel_instructions.py)."""
     nq = sor_groups(nz)
-    part = nx * ny * nq + 2
+    part = sor_part(nx, ny, nz)
     module = f"{__name__}.sor_{nx}x{ny}x{nz}"
 
     @wp.func
     def group(colour: int, i: int, j: int, r: int) -> int:
-        """Where group r of row (i, j) of a colour sits in a world's row of parts: its part, the guard,
-        its plane, its row (split_row), r."""
-        return colour * part + 1 + (i * ny + split_row(j, ny)) * nq + r
+        """The index of group r of row (i, j) of a colour: its part, the guard, its plane, its row, r."""
+        return colour * part + SOR_GUARD + (i * ny + j) * nq + r
 
     @wp.kernel(module=module)
     def split_static(mask: wp.array4d(dtype=wp.int32), inv_diag: wp.array4d(dtype=float),
-                     split: wp.array2d(dtype=wp.vec4), fluid: wp.array2d(dtype=wp.uint32)):
+                     split: wp.array3d(dtype=float), fluid: wp.array2d(dtype=wp.uint32)):
         """Once per reset: 1/diag and the FLUID bits of the face mask into the split layout (0 for the
         padding cells k >= nz: never updated)."""
         w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
         for colour in range(2):
             s = (i + j + colour) & 1
-            d = wp.vec4(0.0)
+            q = group(colour, i, j, r)
             bits = wp.uint32(0)
             for t in range(4):
                 k = 8 * r + 2 * t + s
                 if k < nz:
-                    d[t] = inv_diag[w, i, j, k]
+                    split[w, t, 4 * part + q] = inv_diag[w, i, j, k]
                     bits = bits | (wp.uint32(mask[w, i, j, k] & 63) << wp.uint32(8 * t))
-            q = group(colour, i, j, r)
-            split[w, 4 * part + q] = d
             fluid[w, q] = bits
 
     @wp.kernel(module=module)
-    def split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array2d(dtype=wp.vec4)):
+    def split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array3d(dtype=float)):
         """At the start of a solve: p and b into the split layout."""
         w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
         for colour in range(2):
             s = (i + j + colour) & 1
-            pv = wp.vec4(0.0)
-            bv = wp.vec4(0.0)
+            q = group(colour, i, j, r)
             for t in range(4):
                 k = 8 * r + 2 * t + s
                 if k < nz:
-                    pv[t] = p[w, i, j, k]
-                    bv[t] = b[w, i, j, k]
-            q = group(colour, i, j, r)
-            split[w, q] = pv
-            split[w, 2 * part + q] = bv
+                    split[w, t, q] = p[w, i, j, k]
+                    split[w, t, 2 * part + q] = b[w, i, j, k]
 
     @wp.kernel(module=module)
-    def split_out(split: wp.array2d(dtype=wp.vec4), p: wp.array4d(dtype=float)):
+    def split_out(split: wp.array3d(dtype=float), p: wp.array4d(dtype=float)):
         """At the end of a solve: p back from the split layout."""
         w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
         for colour in range(2):
             s = (i + j + colour) & 1
-            pv = split[w, group(colour, i, j, r)]
+            q = group(colour, i, j, r)
             for t in range(4):
                 k = 8 * r + 2 * t + s
                 if k < nz:
-                    p[w, i, j, k] = pv[t]
+                    p[w, i, j, k] = split[w, t, q]
 
     @wp.kernel(module=module)
-    def half_sweep(split: wp.array2d(dtype=wp.vec4), fluid: wp.array2d(dtype=wp.uint32), inv_h2: wp.vec3,
+    def half_sweep(split: wp.array3d(dtype=float), fluid: wp.array2d(dtype=wp.uint32), inv_h2: wp.vec3,
                    omega: float, colour: int):
         """One colour of a red-black SOR sweep of L p = b (Young 1971) in the split layout:
         p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p) for the 4 cells m = 4 r + t of group r,
@@ -422,43 +425,48 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
         at its end, the last cell of the group before (s = 0) or the first of the group after (s = 1).
         The arithmetic of projection_cpu._SOLVE, so both layouts give the same fields (a weight-0
         neighbour read elsewhere can change only the sign of a zero). Reads 1/diag, b, the FLUID bits
-        and the other colour only, ~10 B per cell."""
+        and the other colour only, ~10 B per cell; all loads come before the first store."""
         w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
         own = group(colour, i, j, r)
         other = 1 - colour
         s = (i + j + colour) & 1
+        xm = group(other, wp.max(i - 1, 0), j, r)
+        xp = group(other, wp.min(i + 1, nx - 1), j, r)
+        ym = group(other, i, wp.max(j - 1, 0), r)
+        yp = group(other, i, wp.min(j + 1, ny - 1), r)
+        zq = group(other, i, j, r)
         bits = fluid[w, own]
-        d = split[w, 4 * part + own]
-        old = split[w, own]
-        b = split[w, 2 * part + own]
-        x_minus = split[w, group(other, wp.max(i - 1, 0), j, r)]
-        x_plus = split[w, group(other, wp.min(i + 1, nx - 1), j, r)]
-        y_minus = split[w, group(other, i, wp.max(j - 1, 0), r)]
-        y_plus = split[w, group(other, i, wp.min(j + 1, ny - 1), r)]
-        z_row = group(other, i, j, r)
-        z_same = split[w, z_row]
-        z_end = split[w, z_row - 1 + 2 * s]          # the group before (s = 0) or after (s = 1)
-        new = old
+        z_end = split[w, 3 - 3 * s, zq - 1 + 2 * s]      # the group before's last (s = 0), after's first (s = 1)
+        d, old, b = wp.vec4(), wp.vec4(), wp.vec4()
+        x_minus, x_plus, y_minus, y_plus, z_row = wp.vec4(), wp.vec4(), wp.vec4(), wp.vec4(), wp.vec4()
+        for t in range(4):
+            d[t] = split[w, t, 4 * part + own]
+            old[t] = split[w, t, own]
+            b[t] = split[w, t, 2 * part + own]
+            x_minus[t] = split[w, t, xm]
+            x_plus[t] = split[w, t, xp]
+            y_minus[t] = split[w, t, ym]
+            y_plus[t] = split[w, t, yp]
+            z_row[t] = split[w, t, zq]
         for t in range(4):
             cell = bits >> wp.uint32(8 * t)
             if s == 0:
-                z_plus = z_same[t]
+                z_plus = z_row[t]
                 if t == 0:
-                    z_minus = z_end[3]
+                    z_minus = z_end
                 else:
-                    z_minus = z_same[t - 1]
+                    z_minus = z_row[t - 1]
             else:
-                z_minus = z_same[t]
+                z_minus = z_row[t]
                 if t == 3:
-                    z_plus = z_end[0]
+                    z_plus = z_end
                 else:
-                    z_plus = z_same[t + 1]
+                    z_plus = z_row[t + 1]
             if d[t] > 0.0:
                 acc = (((((fluid_weight(cell, 0, inv_h2[0]) * x_minus[t] + fluid_weight(cell, 1, inv_h2[0]) * x_plus[t])
                           + fluid_weight(cell, 2, inv_h2[1]) * y_minus[t]) + fluid_weight(cell, 3, inv_h2[1]) * y_plus[t])
                         + fluid_weight(cell, 4, inv_h2[2]) * z_minus) + fluid_weight(cell, 5, inv_h2[2]) * z_plus)
-                new[t] = old[t] + omega * ((acc - b[t]) * d[t] - old[t])
-        split[w, own] = new
+                split[w, t, own] = old[t] + omega * ((acc - b[t]) * d[t] - old[t])
 
     return SimpleNamespace(split_static=split_static, split_in=split_in, split_out=split_out,
                            half_sweep=half_sweep)
