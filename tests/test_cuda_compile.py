@@ -39,8 +39,8 @@ def test_fluid_step_kernels_compile_and_divide_only_on_warps_untaken_branch(tmp_
     integer divisions of Warp's launch_coord branch for coord_mult > 1; a 4-D launch had 8-14. The
     half-sweep, a thread per vec4 group of 4 cells, spends under 120 PTX instructions per cell; a
     thread per cell spent 264 (bench/kernel_instructions.py)."""
-    per_grid = [wind_kernels.step_kernels(64, 32, 32, 1).advect.module,
-                wind_kernels.sor_kernels(64, 32, 32).half_sweep.module]
+    sor = wind_kernels.sor_kernels(64, 32, 32)
+    per_grid = [wind_kernels.step_kernels(64, 32, 32, 1).advect.module, sor.half_sweep.module]
     entries = {}
     for module in per_grid:
         for path in wp.compile_aot_module(module, arch=90, module_dir=str(tmp_path), use_ptx=True):
@@ -48,4 +48,4 @@ def test_fluid_step_kernels_compile_and_divide_only_on_warps_untaken_branch(tmp_
     assert len(entries) == 9
     assert {name: counts(lines)["integer_divisions"] for name, lines in entries.items()} == dict.fromkeys(entries, 2)
     (sweep,) = [lines for name, lines in entries.items() if "half_sweep" in name]
-    assert counts(sweep)["instructions"] / 4 < 120
+    assert counts(sweep)["instructions"] / sor.cells_per_thread["half_sweep"] < 120

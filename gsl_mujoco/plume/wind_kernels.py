@@ -469,7 +469,8 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
                 split[w, t, own] = old[t] + omega * ((acc - b[t]) * d[t] - old[t])
 
     return SimpleNamespace(split_static=split_static, split_in=split_in, split_out=split_out,
-                           half_sweep=half_sweep)
+                           half_sweep=half_sweep,
+                           cells_per_thread={"split_static": 8, "split_in": 8, "split_out": 8, "half_sweep": 4})
 
 
 # ----------------------------------------------------------------------------------------------
