@@ -6,9 +6,10 @@
 #   warp     the closed loop of the paper's setting, kinematic vehicle, estimators on the card
 #            (rollout_warp.json: agent steps/s, each block's share, memory per world, batched vs 16
 #            separate worlds); knob ROLLOUT_WORLDS
-#   hotspots the same at 1 024 worlds under cProfile: the host's 40 costliest functions
-#            (rollout_warp_hotspots.json)
-#   shared   the same with 8 drones per plume world (rollout_warp_8x.json)
+#   hotspots the same at HOTSPOT_WORLDS (default 1 024) worlds under cProfile: the host's 40
+#            costliest functions (rollout_warp_hotspots.json)
+#   shared   the same with 8 drones per plume world at SHARED_WORLDS (default 16,128) plume worlds
+#            (rollout_warp_8x.json)
 #   workers  the vector env's plume worlds (WORLDS, default 1024) over WORKERS processes
 #            (rollout_workers.json)
 #   mtests   the CUDA Mission tests (the plume's step overlapped changes nothing)
@@ -26,9 +27,9 @@ ROLL=(bench rollout --device cuda --steps 20 --warmup 200 --forward-backend warp
 for s in $STEPS; do case $s in
   warp) step warp 270 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${ROLLOUT_WORLDS:-16,128,1024}" --compare 16 \
           --workers '' --json "$OUT/rollout_warp.json" ;;
-  hotspots) step hotspots 100 $G "${ROLL[@]}" --drones-per-plume 1 --nworld 1024 --steps 10 --compare 0 --workers '' \
-          --hotspots 40 --json "$OUT/rollout_warp_hotspots.json" ;;
-  shared) step shared 120 $G "${ROLL[@]}" --drones-per-plume 8 --nworld 16,128 --compare 0 --workers '' \
+  hotspots) step hotspots 100 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${HOTSPOT_WORLDS:-1024}" --steps 10 --compare 0 \
+          --workers '' --hotspots 40 --json "$OUT/rollout_warp_hotspots.json" ;;
+  shared) step shared 120 $G "${ROLL[@]}" --drones-per-plume 8 --nworld "${SHARED_WORLDS:-16,128}" --compare 0 --workers '' \
           --json "$OUT/rollout_warp_8x.json" ;;
   workers) step workers 300 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${WORLDS:-1024}" --compare 0 \
           --workers "${WORKERS:-4,8}" --json "$OUT/rollout_workers.json" ;;
