@@ -45,7 +45,7 @@ def test_fluid_step_kernels_compile_and_divide_only_on_warps_untaken_branch(tmp_
     for module in per_grid:
         for path in wp.compile_aot_module(module, arch=90, module_dir=str(tmp_path), use_ptx=True):
             entries.update(entry_bodies(path.read_text()))
-    assert len(entries) == 9
+    assert len(entries) == 8
     assert {name: counts(lines)["integer_divisions"] for name, lines in entries.items()} == dict.fromkeys(entries, 2)
     (sweep,) = [lines for name, lines in entries.items() if "half_sweep" in name]
     assert counts(sweep)["instructions"] / sor.cells_per_thread["half_sweep"] < 120

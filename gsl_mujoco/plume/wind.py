@@ -327,12 +327,12 @@ class WindField:
                  [tuple(a[lo:min(lo + chunk, self.nworld)] for a in arrays) for lo in range(0, self.nworld, chunk)])
         for pressure, rhs, split, fluid in parts:
             threads = self._sor_threads(pressure.shape[0])
-            wp.launch(self._sor.split_in, dim=threads, inputs=[pressure, rhs, split], device=dev)
+            wp.launch(self._sor.split_move, dim=threads, inputs=[pressure, rhs, split, 1], device=dev)
             for _ in range(iterations):
                 for colour in (0, 1):
                     wp.launch(self._sor.half_sweep, dim=threads,
                               inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour], device=dev)
-            wp.launch(self._sor.split_out, dim=threads, inputs=[split, pressure], device=dev)
+            wp.launch(self._sor.split_move, dim=threads, inputs=[pressure, rhs, split, 0], device=dev)
 
     def _sor_threads(self, nworld: int) -> int:
         """Threads of a launch of the GPU layout's SOR kernels over nworld worlds: a group of 4 cells of a

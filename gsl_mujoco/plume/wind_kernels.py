@@ -26,8 +26,9 @@ compiled in. The pointwise ones handle `per` consecutive cells along z per threa
 the CPU, where Warp runs threads serially and per-thread cost dominates simple kernels, one cell on a
 GPU. For the same reason the CPU runs the projection of a world (divergence, all SOR sweeps, gradient
 correction) in one thread as native vectorised loops (projection_cpu.py), a GPU one SOR colour per
-launch (sor_kernels' half_sweep); both do the same updates in the same order, with the same
-arithmetic, in the same colour-split layout (split_index).
+launch (sor_kernels' half_sweep, a thread per group of 4 cells of a colour); both do the same
+updates in the same order, with the same arithmetic, each in its colour-split layout (split_part's,
+sor_scratch's).
 """
 from __future__ import annotations
 
@@ -359,7 +360,7 @@ def fluid_weight(bits: wp.uint32, face: int, inv_h2: float) -> float:
 def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
     """The GPU layout's SOR kernels for an nx x ny x nz grid, flat launches with the sizes compiled in
     (launch_cell), one thread per group of 4 cells of a colour's row (sor_scratch): split_static (once
-    per reset), split_in and split_out (per solve) move the 8 cells k = 8 r .. 8 r + 7 of both colours,
+    per reset) and split_move (twice per solve) move the 8 cells k = 8 r .. 8 r + 7 of both colours,
     half_sweep updates the 4 cells of one colour. The cells of a group share one index, so a thread
     computes 6 indices for its 4 cells' 38 loads, where a thread per cell computed 10 for 10
     (bench/kernel_instructions.py)."""
@@ -390,8 +391,10 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
             fluid[w, q] = bits
 
     @wp.kernel(module=module)
-    def split_in(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array3d(dtype=float)):
-        """At the start of a solve: p and b into the split layout."""
+    def split_move(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array3d(dtype=float),
+                   inward: int):
+        """At the start of a solve (inward = 1) p and b into the split layout; at its end (inward = 0)
+        p back from it (b unused)."""
         w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
         for colour in range(2):
             s = (i + j + colour) & 1
@@ -399,20 +402,11 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
             for t in range(4):
                 k = 8 * r + 2 * t + s
                 if k < nz:
-                    split[w, t, q] = p[w, i, j, k]
-                    split[w, t, 2 * part + q] = b[w, i, j, k]
-
-    @wp.kernel(module=module)
-    def split_out(split: wp.array3d(dtype=float), p: wp.array4d(dtype=float)):
-        """At the end of a solve: p back from the split layout."""
-        w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
-        for colour in range(2):
-            s = (i + j + colour) & 1
-            q = group(colour, i, j, r)
-            for t in range(4):
-                k = 8 * r + 2 * t + s
-                if k < nz:
-                    p[w, i, j, k] = split[w, t, q]
+                    if inward != 0:
+                        split[w, t, q] = p[w, i, j, k]
+                        split[w, t, 2 * part + q] = b[w, i, j, k]
+                    else:
+                        p[w, i, j, k] = split[w, t, q]
 
     @wp.kernel(module=module)
     def half_sweep(split: wp.array3d(dtype=float), fluid: wp.array2d(dtype=wp.uint32), inv_h2: wp.vec3,
@@ -468,9 +462,8 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
                         + fluid_weight(cell, 4, inv_h2[2]) * z_minus) + fluid_weight(cell, 5, inv_h2[2]) * z_plus)
                 split[w, t, own] = old[t] + omega * ((acc - b[t]) * d[t] - old[t])
 
-    return SimpleNamespace(split_static=split_static, split_in=split_in, split_out=split_out,
-                           half_sweep=half_sweep,
-                           cells_per_thread={"split_static": 8, "split_in": 8, "split_out": 8, "half_sweep": 4})
+    return SimpleNamespace(split_static=split_static, split_move=split_move, half_sweep=half_sweep,
+                           cells_per_thread={"split_static": 8, "split_move": 8, "half_sweep": 4})
 
 
 # ----------------------------------------------------------------------------------------------
