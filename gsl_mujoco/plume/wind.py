@@ -110,7 +110,7 @@ class WindField:
         self._per = nz if self._cpu_layout else 1
         self._kernels = K.step_kernels(nx, ny, nz, self._per)       # launched over self._threads() threads
         self._sor = None if self._cpu_layout else K.sor_kernels(nx, ny, nz)
-        # the SOR's colour-split scratch: the CPU layout's (projection_cpu) or the GPU's in vec4 groups (wind_kernels)
+        # the SOR's colour-split scratch: the CPU layout's (projection_cpu) or the GPU's groups of 4 cells (wind_kernels)
         self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
         self._sor_split = (CPU if self._cpu_layout else K).sor_scratch(W, cfg.grid, dev)
         # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
