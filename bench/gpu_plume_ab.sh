@@ -4,13 +4,17 @@
 # holding an older gsl_mujoco (made with `git archive REV gsl_mujoco | tar -x -C FOLDER`, left
 # untracked so that it travels with the working tree). Runs ROUNDS (default 2) rounds of
 # `gsl bench plume --graph-worlds $AB_WORLDS --sor-chunks $AB_CHUNKS` in each tree and this one,
-# JSON as $OUT/plume_<tree>_<round>.json, log $OUT/ab.log.
+# JSON as $OUT/plume_<tree>_<round>.json, log $OUT/ab.log (AB_DEVICE=cpu AB_WORLDS=2 AB_CHUNKS=1 tries
+# it on a CPU).
 set -u
 OUT=${OUT:-bench/results/gpu}
 export OMP_NUM_THREADS=2
 . "$(dirname "$0")/lean_env.sh" || exit 3
 start_log ab.log
-ARGS=(bench plume --device cuda --graph-worlds "${AB_WORLDS:-1024}" --sor-chunks "${AB_CHUNKS:-32,64}" --repeats 3)
+ARGS=(bench plume --device "${AB_DEVICE:-cuda}" --graph-worlds "${AB_WORLDS:-1024}" --sor-chunks "${AB_CHUNKS:-32,64}" --repeats 3)
+for tree in ${TREES:-}; do       # the CLI imports gsl_mujoco.agents: link this tree's, as gpu_env.sh does here
+  ln -sfn "$PWD/agents" "$tree/gsl_mujoco/agents" && ln -sfn "$PWD/models" "$tree/gsl_mujoco/models"
+done
 for round in $(seq "${ROUNDS:-2}"); do
   for tree in ${TREES:-} .; do
     name=$(basename "$(cd "$tree" && pwd)"); [ "$tree" = . ] && name=new
