@@ -95,8 +95,8 @@ def stream_keys(seed, nworld: int) -> np.ndarray:
 
 class Streams:
     """One Philox stream per world on `device`, drawn into torch tensors: `uniform(rows, m)` and
-    `normal(rows, m)` give (n, m) float64 for the worlds rows (n,), and advance those worlds' streams
-    only."""
+    `normal(rows, m)` give (n, m) float64 for the worlds rows (n,) (None: every world, in order), and
+    advance those worlds' streams only."""
 
     def __init__(self, seed, nworld: int, device: str = "cpu"):
         self.device = resolve_device(device)
@@ -124,11 +124,17 @@ class Streams:
         return self._draw(rows, m, 1)
 
     def _draw(self, rows, m: int, normal: int) -> torch.Tensor:
-        rows = torch.as_tensor(rows, dtype=torch.int64, device=self.torch_device)
-        out = torch.empty((len(rows), m), dtype=torch.float64, device=self.torch_device)
-        if out.numel():
+        if rows is None:                 # every world: no index upload, no gathers
+            keys, calls = self.keys, self.calls
+        else:
+            rows = torch.as_tensor(rows, dtype=torch.int64, device=self.torch_device)
             keys, calls = self.keys[rows].contiguous(), self.calls[rows].contiguous()
+        out = torch.empty((len(keys), m), dtype=torch.float64, device=self.torch_device)
+        if out.numel():
             wp.launch(_draw, dim=out.shape, inputs=[wp.from_torch(keys), wp.from_torch(calls), int(normal)],
                       outputs=[wp.from_torch(out)], device=self.device, stream=self._stream)
-            self.calls[rows] += 1
+            if rows is None:             # after the launch on the same stream, which reads calls
+                self.calls += 1
+            else:
+                self.calls[rows] += 1
         return out

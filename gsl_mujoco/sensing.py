@@ -46,7 +46,7 @@ class Sensor:
             raise ConfigError(f"true_conc has shape {c.shape}, expected ({self.nworld}, ...)")
         if self.device is not None:
             m = int(np.prod(c.shape[1:], dtype=np.int64))
-            noise = self._streams.normal(np.arange(self.nworld), m).cpu().numpy().reshape(c.shape)
+            noise = self._streams.normal(None, m).cpu().numpy().reshape(c.shape)
         else:
             noise = np.stack([rng.standard_normal(c.shape[1:]) for rng in self._rngs])
         return c + self.cfg.bias + self.cfg.noise_std * noise

@@ -44,3 +44,12 @@ def test_a_world_draws_the_same_whatever_the_others_do():
     np.testing.assert_array_equal(a.uniform([2], 5).numpy(), first[[2]])
     with pytest.raises(ValueError, match="seed has 2 entries"):
         Streams([1, 2], 3)
+
+
+def test_every_world_at_once_equals_the_rows_in_order():
+    """rows=None draws for every world what rows 0..n-1 draw, and advances every stream alike."""
+    a, b = Streams([3, 4, 5], 3), Streams([3, 4, 5], 3)
+    for draw in ("normal", "uniform", "normal"):
+        np.testing.assert_array_equal(getattr(a, draw)(None, 7).numpy(), getattr(b, draw)([0, 1, 2], 7).numpy())
+    np.testing.assert_array_equal(a.calls.numpy(), [3, 3, 3])
+    np.testing.assert_array_equal(a.uniform([1], 4).numpy(), b.uniform([1], 4).numpy())
