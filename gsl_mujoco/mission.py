@@ -111,6 +111,11 @@ class Mission:
     def concentration_at_drones(self, r: np.ndarray) -> np.ndarray:
         return self.plume.concentration(self._per_plume(r)).reshape(self.nworld)
 
+    def probe_at_drones(self, r: np.ndarray) -> tuple:
+        """(concentration_at_drones(r), wind_at_drones(r)) from one read of the plume (PlumeWorld.probe)."""
+        conc, wind = self.plume.probe(self._per_plume(r))
+        return conc.reshape(self.nworld), wind.reshape(self.nworld, 3)
+
     @property
     def source(self) -> np.ndarray:
         """True source of each drone's plume (W,3) [m] (privileged: rewards and metrics only)."""
@@ -193,8 +198,8 @@ class Mission:
         self.onboard.reset(r0, idx, seeds)
         self.steps[idx] = 0
         r = self.vehicle.position
-        y = self.sensor.measure(self.concentration_at_drones(r))
-        wind = self.wind_at_drones(r)
+        conc, wind = self.probe_at_drones(r)
+        y = self.sensor.measure(conc)
         self.wind[idx] = wind[idx]
         self.obs[idx] = self.onboard.initial_state(r, wind, y)[idx]
 
@@ -226,8 +231,9 @@ class Mission:
         self.plume_steps += 1
         self.steps[live] += 1
         with t("sensor"):
-            y = self.sensor.measure(self.concentration_at_drones(r))
-            self.wind = wind = self.wind_at_drones(r)
+            conc, wind = self.probe_at_drones(r)
+            y = self.sensor.measure(conc)
+            self.wind = wind
         self._start_plume_step()
         obs = self.onboard.perceive(r, wind, y, active=live)
 

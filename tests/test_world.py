@@ -68,7 +68,7 @@ def test_step_async_reads_the_present_until_finish_then_equals_step_bit_for_bit(
     kw = dict(source_drift=True, drift_sigma=0.5)
     (_, ahead), (_, plain) = make(nworld=3, **kw), make(nworld=3, **kw)
     probe = np.random.default_rng(0).uniform([10, 12, 0], [30, 20, 5], size=(3, 9, 3))
-    read = lambda w: (w.concentration(probe), w.wind_at(probe), w.source)
+    read = lambda w: (w.concentration(probe), w.wind_at(probe), w.source, *w.probe(probe))
     for _ in range(30):
         ahead.step()
         plain.step()
@@ -89,6 +89,20 @@ def test_step_async_reads_the_present_until_finish_then_equals_step_bit_for_bit(
     ahead.reset([1, 2, 3], np.tile([10.0, 16.0, 2.0], (3, 1)), np.zeros((3, 0, 4)), np.zeros(3, int))
     assert not ahead.in_flight and ahead.steps == 0
     np.testing.assert_array_equal(ahead.source, np.tile([10.0, 16.0, 2.0], (3, 1)))
+
+
+def test_probe_reads_concentration_and_wind_at_in_one():
+    """probe() gives what concentration() and wind_at() give, bit for bit, inside and outside the
+    plume and with several points per world."""
+    _, world = make(nworld=2)
+    for _ in range(40):
+        world.step()
+    points = np.random.default_rng(1).uniform([0, 0, 0], [64, 32, 32], size=(2, 17, 3))
+    points[:, 0] = [12.0, 16.0, 2.0]                          # just downwind of the source
+    conc, wind = world.probe(points)
+    np.testing.assert_array_equal(conc, world.concentration(points))
+    np.testing.assert_array_equal(wind, world.wind_at(points))
+    assert conc.shape == (2, 17) and wind.shape == (2, 17, 3) and conc[:, 0].min() > 0
 
 
 def test_wind_at_cell_centres_equals_field():

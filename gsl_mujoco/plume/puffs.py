@@ -352,11 +352,15 @@ class PuffSet:
     def concentration(self, points) -> np.ndarray:
         """C at points (numpy (nworld,P,3) or Warp vec3 (nworld,P)) -> numpy (nworld,P) [kg/m^3],
         Eq. (puff_conc_final)."""
-        pts = self._buffers.points(points)
+        return self.concentration_on_device(self._buffers.points(points)).numpy().astype(np.float64)
+
+    def concentration_on_device(self, pts: wp.array) -> wp.array:
+        """concentration() at the device points pts (vec3 (nworld,P)), left on the device: float32
+        (nworld,P), a buffer the next call overwrites."""
         cfg = self.cfg
         wp.launch(_coef_kernel, dim=(self.nworld, self.capacity), device=self.device,
                   inputs=[self.age, self.active, self.mass, cfg.sigma0 ** 2, wp.vec3(*cfg.eddy_diffusivity),
                           self._coef])
         out = self._buffers.get("out", pts.shape[1], float)
         wp.launch(_conc_kernel, dim=pts.shape, device=self.device, inputs=[pts, self.pos, self._coef, out])
-        return out.numpy().astype(np.float64)
+        return out

@@ -67,6 +67,15 @@ def _wind_at_kernel(velocity: wp.array4d(dtype=wp.vec3), h: wp.vec3, points: wp.
     out[w, p] = sample_vec3(velocity, w, points[w, p], h)
 
 
+@wp.kernel
+def _probe_kernel(velocity: wp.array4d(dtype=wp.vec3), h: wp.vec3, points: wp.array2d(dtype=wp.vec3),
+                  conc: wp.array2d(dtype=float), out: wp.array2d(dtype=wp.vec4)):
+    """out[w, p] = (the wind at the point, its concentration): both readings in one array."""
+    w, p = wp.tid()
+    u = sample_vec3(velocity, w, points[w, p], h)
+    out[w, p] = wp.vec4(u[0], u[1], u[2], conc[w, p])
+
+
 class SourceDrift:
     """Stage 3 moving source: d theta = -theta_OU (theta - theta_0) dt + sigma_OU dW (paper IV-D, V-A)
     on the axes of DRIFT_AXES, seeded per world; ``position`` is a Warp vec3 array (nworld,)."""
@@ -255,6 +264,18 @@ class PlumeWorld:
         out = self._buffers.get("wind", pts.shape[1], wp.vec3)
         wp.launch(_wind_at_kernel, dim=pts.shape, device=self.device, inputs=[velocity, self.wind.h, pts, out])
         return out.numpy().astype(np.float64)
+
+    def probe(self, points) -> tuple:
+        """(concentration(points), wind_at(points)), the same numbers, from one upload of the points
+        and one download: the sensor's two readings of a control step."""
+        velocity = self._kept.velocity if self.in_flight else self.wind.velocity
+        puffs = self._kept.puffs if self.in_flight else self.puffs
+        pts = self._buffers.points(points)
+        out = self._buffers.get("probe", pts.shape[1], wp.vec4)
+        wp.launch(_probe_kernel, dim=pts.shape, device=self.device,
+                  inputs=[velocity, self.wind.h, pts, puffs.concentration_on_device(pts), out])
+        packed = out.numpy().astype(np.float64)
+        return np.ascontiguousarray(packed[..., 3]), np.ascontiguousarray(packed[..., :3])
 
     def puff_snapshot(self, world: int = 0) -> dict:
         """PuffSet.snapshot of the puffs now (the copy while a step is in flight)."""
