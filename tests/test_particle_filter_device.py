@@ -28,7 +28,8 @@ def measurements(noise=0.0, seed=0):
 
 def test_updates_give_the_numpy_filters_weights_for_the_same_ensembles():
     """Eq. (pf_update) on the device: the weights, estimate, entropy and ESS of the numpy filter (with
-    the same float32 forward kernel) to float64 round-off, through fading memory and a masked world."""
+    the same float32 forward kernel) to float64 round-off, through fading memory and a masked world;
+    the estimate and entropy read back after every update (they are read once per change)."""
     cfg = ParticleFilterConfig(particles=700, ess_threshold=0.0)          # no resampling: same ensembles
     host = ParticleFilter(cfg, PLUME, 2, seed=3, forward_cfg=WARP)
     dev = DeviceParticleFilter(cfg, PLUME, 2, seed=5)
@@ -37,11 +38,13 @@ def test_updates_give_the_numpy_filters_weights_for_the_same_ensembles():
         mask = np.array([True, step % 3 != 0])
         host.update(y, r, WIND, mask)
         dev.update(y, r, WIND, mask)
+        np.testing.assert_allclose(dev.estimate, host.estimate, rtol=1e-12)
+        np.testing.assert_allclose(dev.entropy, host.entropy, rtol=1e-9)
     assert host.entropy.max() < np.log(700) - 1.0                        # the weights moved a lot
     np.testing.assert_allclose(dev.weights, host.weights, rtol=1e-9, atol=1e-300)
-    np.testing.assert_allclose(dev.estimate, host.estimate, rtol=1e-12)
-    np.testing.assert_allclose(dev.entropy, host.entropy, rtol=1e-9)
     np.testing.assert_allclose(dev.ess, host.ess, rtol=1e-9)
+    dev.reset([1])                                                       # back to the prior's moments
+    assert np.isclose(dev.entropy[1], np.log(700)) and np.isclose(dev.entropy[0], host.entropy[0])
 
 
 def test_concentrates_on_the_true_source():

@@ -70,6 +70,7 @@ class DeviceParticleFilter:
         self._particles, self._weights = torch.zeros((W, n, 3), **f64), torch.full((W, n), 1.0 / n, **f64)
         self._particles_before, self._weights_before = torch.zeros((W, n, 3), **f64), torch.zeros((W, n), **f64)
         self.resampled = np.zeros(W, dtype=bool)
+        self._moments = None             # estimate and entropy on the host, until the ensembles change
         self.reset()
 
     # --- views on the host ---
@@ -84,13 +85,22 @@ class DeviceParticleFilter:
     @property
     def estimate(self) -> np.ndarray:
         """theta_PF = sum_i w_i theta_i (W,3) [m]."""
-        return torch.einsum("wn,wnc->wc", self._weights, self._particles).cpu().numpy()
+        return self._host_moments()[:, :3].copy()
 
     @property
     def entropy(self) -> np.ndarray:
         """H = -sum_i w_i ln w_i (W,) [nats], 0 ln 0 = 0."""
-        w = self._weights
-        return (-torch.where(w > 0, w * torch.log(torch.where(w > 0, w, 1.0)), 0.0).sum(dim=1)).cpu().numpy()
+        return self._host_moments()[:, 3].copy()
+
+    def _host_moments(self) -> np.ndarray:
+        """(W,4): the estimate and the entropy, read back together once per change of the ensembles
+        (update and reset clear them): the loop reads both every step."""
+        if self._moments is None:
+            w = self._weights
+            est = torch.einsum("wn,wnc->wc", w, self._particles)
+            h = -torch.where(w > 0, w * torch.log(torch.where(w > 0, w, 1.0)), 0.0).sum(dim=1)
+            self._moments = torch.cat([est, h[:, None]], dim=1).cpu().numpy()
+        return self._moments
 
     @property
     def spatial_entropy(self) -> np.ndarray:
@@ -118,6 +128,7 @@ class DeviceParticleFilter:
         idx = np.arange(self.nworld) if worlds is None else np.atleast_1d(np.asarray(worlds, dtype=np.int64))
         if idx.size == 0:
             return
+        self._moments = None
         if seeds is not None:
             self.streams.reseed(idx, np.asarray(seeds, dtype=np.int64).reshape(-1)[idx])
         n = self.cfg.particles
@@ -142,6 +153,7 @@ class DeviceParticleFilter:
         """ParticleFilter.update: weigh by y (W,) at r (W,3) in wind (W,3) for the masked worlds, then
         resample those whose ESS fell below ess_threshold * N_p (anchor (W,3): see ParticleFilter)."""
         y, r, wind, mask = update_inputs(y, r, wind, mask, self.nworld)
+        self._moments = None
         self.resampled = np.zeros(self.nworld, dtype=bool)
         masked_idx = np.flatnonzero(mask)
         idx = np.flatnonzero(mask & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(wind), axis=1))
