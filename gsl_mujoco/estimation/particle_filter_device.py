@@ -157,13 +157,17 @@ class DeviceParticleFilter:
         self.resampled = np.zeros(self.nworld, dtype=bool)
         masked_idx = np.flatnonzero(mask)
         idx = np.flatnonzero(mask & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(wind), axis=1))
-        index = torch.as_tensor(np.concatenate([masked_idx, idx]), device=self.dev)   # one upload for both
-        masked, rows = index[:masked_idx.size], index[masked_idx.size:]
+        # one upload: both index lists (exact in float64) and the rows' (y, r, wind)
+        m, n = masked_idx.size, idx.size
+        packed = torch.as_tensor(np.concatenate([masked_idx, idx, np.concatenate([y[idx, None], r[idx], wind[idx]],
+                                                                                  axis=1).reshape(-1)]), device=self.dev)
+        index = packed[:m + n].long()
+        masked, rows = index[:m], index[m:]
         self._weights_before[masked] = self._weights[masked]
         self._particles_before[masked] = self._particles[masked]
-        if idx.size == 0:
+        if n == 0:
             return
-        data = torch.as_tensor(np.concatenate([y[idx, None], r[idx], wind[idx]], axis=1), device=self.dev)
+        data = packed[m + n:].view(n, 7)
         logw = self.cfg.forgetting * torch.log(self._weights[rows]) + self.log_likelihood(
             data[:, 0], data[:, 1:4], data[:, 4:7], rows)
         top = logw.max(dim=1, keepdim=True).values
