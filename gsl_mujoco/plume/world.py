@@ -253,33 +253,40 @@ class PlumeWorld:
         for _ in range(self.cfg.fluid_substeps):
             wind.step(self.cfg.fluid_dt)
 
+    @property
+    def _puffs_now(self) -> PuffSet:
+        """The puffs the queries read: the copy while a step is in flight."""
+        return self._kept.puffs if self.in_flight else self.puffs
+
+    @property
+    def _velocity_now(self) -> wp.array:
+        """The wind field the queries read: the copy while a step is in flight."""
+        return self._kept.velocity if self.in_flight else self.wind.velocity
+
     def concentration(self, points) -> np.ndarray:
         """C at points (nworld,P,3) -> (nworld,P) [kg/m^3], Eq. (puff_conc_final)."""
-        return (self._kept.puffs if self.in_flight else self.puffs).concentration(points)
+        return self._puffs_now.concentration(points)
 
     def wind_at(self, points) -> np.ndarray:
         """Trilinear wind u at points (nworld,P,3) -> (nworld,P,3) [m/s]."""
-        velocity = self._kept.velocity if self.in_flight else self.wind.velocity
         pts = self._buffers.points(points)
         out = self._buffers.get("wind", pts.shape[1], wp.vec3)
-        wp.launch(_wind_at_kernel, dim=pts.shape, device=self.device, inputs=[velocity, self.wind.h, pts, out])
+        wp.launch(_wind_at_kernel, dim=pts.shape, device=self.device, inputs=[self._velocity_now, self.wind.h, pts, out])
         return out.numpy().astype(np.float64)
 
     def probe(self, points) -> tuple:
         """(concentration(points), wind_at(points)), the same numbers, from one upload of the points
         and one download: the sensor's two readings of a control step."""
-        velocity = self._kept.velocity if self.in_flight else self.wind.velocity
-        puffs = self._kept.puffs if self.in_flight else self.puffs
         pts = self._buffers.points(points)
         out = self._buffers.get("probe", pts.shape[1], wp.vec4)
         wp.launch(_probe_kernel, dim=pts.shape, device=self.device,
-                  inputs=[velocity, self.wind.h, pts, puffs.concentration_on_device(pts), out])
+                  inputs=[self._velocity_now, self.wind.h, pts, self._puffs_now.concentration_on_device(pts), out])
         packed = out.numpy().astype(np.float64)
         return np.ascontiguousarray(packed[..., 3]), np.ascontiguousarray(packed[..., :3])
 
     def puff_snapshot(self, world: int = 0) -> dict:
         """PuffSet.snapshot of the puffs now (the copy while a step is in flight)."""
-        return (self._kept.puffs if self.in_flight else self.puffs).snapshot(world)
+        return self._puffs_now.snapshot(world)
 
     @property
     def source(self) -> np.ndarray:
