@@ -9,8 +9,6 @@ eigenvalues come within a few ulps of |A| of the exact ones, as LAPACK's do.
 """
 from __future__ import annotations
 
-import contextlib
-
 import torch
 import warp as wp
 
@@ -80,12 +78,9 @@ def smallest_eigenvalues(a: torch.Tensor) -> torch.Tensor:
     flat = a.to(torch.float64).reshape(-1, 3, 3).contiguous()
     out = torch.empty(flat.shape[0], dtype=torch.float64, device=a.device)
     if flat.shape[0]:
-        device = wp.device_from_torch(a.device)
-        scope = contextlib.nullcontext()
+        stream = None
         if a.is_cuda:
             stream = _streams.get(a.device) or _streams.setdefault(a.device, wp.stream_from_torch(a.device))
-            scope = wp.ScopedStream(stream, sync_enter=False)
-        with scope:
-            wp.launch(_smallest_eigenvalue, dim=flat.shape[0], device=device,
-                      inputs=[wp.from_torch(flat, dtype=wp.mat33d)], outputs=[wp.from_torch(out)])
+        wp.launch(_smallest_eigenvalue, dim=flat.shape[0], device=wp.device_from_torch(a.device), stream=stream,
+                  inputs=[wp.from_torch(flat, dtype=wp.mat33d)], outputs=[wp.from_torch(out)])
     return out.reshape(a.shape[:-2])
