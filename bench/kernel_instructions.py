@@ -5,8 +5,9 @@ Warp compiles the GPU layout's kernels (wind_kernels.step_kernels and sor_kernel
 given SM architecture with NVRTC, which ships in warp-lang's wheel. Per kernel: PTX instructions of
 its forward entry, and among them integer divisions and remainders (each tens of instructions in
 SASS; a 64-bit one is emulated), loads and stores, and the instructions per cell (a thread of the
-step kernels handles one cell on a GPU, of the SOR kernels a group: sor_kernels' cells_per_thread). Only instructions are counted, not how often a
-branch runs them; docs/ROOFLINE.md section 18 compares the counts before and after the flat launches.
+step kernels handles one cell on a GPU, of the SOR kernels a group: sor_kernels' cells_per_thread).
+Only instructions are counted, not how often a branch runs them; docs/ROOFLINE.md sections 18 and 19
+compare the counts before and after the flat launches and the SOR's groups of 4 cells.
 """
 import argparse
 import json
