@@ -37,7 +37,7 @@ from .scene import build_model, sample_episode, sample_spawn
 from .sensing import Sensor
 from .timing import BlockTimer
 from .vehicle import make_vehicle
-from .warp_util import device_sync, resolve_device
+from .warp_util import device_sync, priority_stream, resolve_device
 
 OUTCOMES = ("success", "collision", "timeout", "resampled")
 # SOR chunk of the overlapped plume on a GPU (ours, session 18, H100, 1 024 worlds of the paper's
@@ -193,13 +193,17 @@ class Mission:
         """Begin episodes of drones idx at spawns: vehicle, autonomy, and the first observation."""
         r0 = self.vehicle.position
         r0[idx] = spawns
-        seeds = self._draw_seeds(self.drone_rngs)
+        # only the starting drones draw (seeds and the first reading): the others' streams stay as
+        # they are, so a drone's episodes do not depend on when the other drones' episodes end
+        seeds = np.zeros(self.nworld, dtype=np.int64)
+        seeds[idx] = self._draw_seeds([self.drone_rngs[i] for i in idx])
         self.vehicle.reset(r0, seeds, worlds=idx)
         self.onboard.reset(r0, idx, seeds)
         self.steps[idx] = 0
         r = self.vehicle.position
         conc, wind = self.probe_at_drones(r)
-        y = self.sensor.measure(conc)
+        y = np.zeros(self.nworld)
+        y[idx] = self.sensor.measure(conc[idx], worlds=idx)
         self.wind[idx] = wind[idx]
         self.obs[idx] = self.onboard.initial_state(r, wind, y)[idx]
 
@@ -256,7 +260,7 @@ class Mission:
         # the posterior each world had before this step's update (every Phase-1 world was updated).
         delta_w1 = np.zeros(self.nworld)
         moved = np.flatnonzero(live & (phase == 1)) if self.onboard.use_pf else np.array([], int)
-        with t("reward_w1"):
+        with t("reward_w1"), priority_stream(self.onboard.stream_device):
             if moved.size:
                 delta_w1[moved] = self.onboard.pf.posterior_shift(moved)
         u_s = u_safe - safety["u_blend"]

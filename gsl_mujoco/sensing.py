@@ -39,16 +39,20 @@ class Sensor:
         else:
             self._rngs = [np.random.default_rng(q) for q in world_sequences(seeds, self.nworld)]
 
-    def measure(self, true_conc) -> np.ndarray:
-        """Readings y (nworld, ...) [kg/m^3] from true concentrations C (nworld, ...)."""
+    def measure(self, true_conc, worlds=None) -> np.ndarray:
+        """Readings y (n, ...) [kg/m^3] from true concentrations C (n, ...) of the worlds `worlds`
+        (index array (n,); None: all nworld), drawn from those worlds' streams only."""
         c = np.asarray(true_conc, np.float64)
-        if c.ndim == 0 or c.shape[0] != self.nworld:
-            raise ConfigError(f"true_conc has shape {c.shape}, expected ({self.nworld}, ...)")
+        rows = None if worlds is None else np.asarray(worlds, dtype=np.int64).reshape(-1)
+        n = self.nworld if rows is None else rows.size
+        if c.ndim == 0 or c.shape[0] != n:
+            raise ConfigError(f"true_conc has shape {c.shape}, expected ({n}, ...)")
         if self.device is not None:
             m = int(np.prod(c.shape[1:], dtype=np.int64))
-            noise = self._streams.normal(None, m).cpu().numpy().reshape(c.shape)
+            noise = self._streams.normal(rows, m).cpu().numpy().reshape(c.shape)
         else:
-            noise = np.stack([rng.standard_normal(c.shape[1:]) for rng in self._rngs])
+            rngs = self._rngs if rows is None else [self._rngs[i] for i in rows]
+            noise = np.stack([rng.standard_normal(c.shape[1:]) for rng in rngs])
         return c + self.cfg.bias + self.cfg.noise_std * noise
 
 

@@ -46,6 +46,25 @@ def test_worlds_do_not_leak_into_each_other():
         Mission("stage1", nplume=2, seeds=[1, 2, 3], plume_cfg=FAST_PLUME)
 
 
+@pytest.mark.parametrize("backend", ["numpy", "warp"])
+def test_a_drone_starting_an_episode_leaves_the_other_drones_streams_alone(backend):
+    """Autoreset starts new episodes of the drones whose episode ended; they alone draw (spawn, seeds,
+    first reading), so the next episode of another drone is the same however often the first
+    restarted before it (drone 0 restarts 0 or 3 times, then drone 1 restarts and both fly)."""
+    runs = []
+    for restarts in (0, 3):
+        m = Mission("stage1", nplume=2, seeds=[10, 20], plume_cfg=FAST_PLUME,
+                    autonomy_overrides={"forward.backend": backend})
+        m.reset()
+        for _ in range(restarts):
+            m._start(np.array([0]), m._spawn(0)[None])
+        m._start(np.array([1]), m._spawn(1)[None])
+        obs = [m.step(np.full((2, 3), 0.3))[0] for _ in range(10)]
+        runs.append(np.array(obs))
+    np.testing.assert_array_equal(runs[0][:, 1], runs[1][:, 1])
+    assert not np.array_equal(runs[0][:, 0], runs[1][:, 0])
+
+
 def test_with_the_warp_backend_the_estimators_run_on_the_device_and_worlds_stay_apart():
     """forward.backend 'warp': the MLE's search and the particle filter (with the W1 reward) on the
     plume's device; the drones track and earn W1 rewards, and a plume world's seed changes only its

@@ -31,6 +31,21 @@ def test_noise_is_seeded_per_world(device):
     assert not np.allclose(d[0], d[1])          # one int seed still gives independent worlds
 
 
+@pytest.mark.parametrize("device", [None, "cpu"], ids=["numpy", "philox"])
+def test_reading_some_worlds_draws_from_their_streams_only(device):
+    """measure(C, worlds) gives those worlds the readings measure(C) would and leaves the other
+    worlds' streams where they were."""
+    every = Sensor(CFG, 3, seed=[4, 5, 6], device=device)
+    some = Sensor(CFG, 3, seed=[4, 5, 6], device=device)
+    first = every.measure(np.zeros((3, 10)))
+    np.testing.assert_array_equal(some.measure(np.zeros((1, 10)), worlds=[2]), first[2:])
+    second = every.measure(np.zeros((3, 10)))
+    # worlds 0 and 1 draw their first numbers now; world 2 its second
+    np.testing.assert_array_equal(some.measure(np.zeros((3, 10))), np.stack([first[0], first[1], second[2]]))
+    with pytest.raises(ConfigError, match=r"true_conc has shape \(3, 10\), expected \(2, ...\)"):
+        some.measure(np.zeros((3, 10)), worlds=[0, 1])
+
+
 def test_signal_detection_compression_hand_values():
     b, se = CFG.bias, CFG.noise_std
     np.testing.assert_allclose(signal([0.0, b, b + 5e-4], CFG), [0.0, 0.0, 5e-4], atol=1e-18)
