@@ -5,7 +5,7 @@
 # Steps (STEPS, a space list, default all, in this order):
 #   warp     the closed loop of the paper's setting, kinematic vehicle, estimators on the card
 #            (rollout_warp.json: agent steps/s, each block's share, memory per world, batched vs 16
-#            separate worlds); knob ROLLOUT_WORLDS
+#            separate worlds); knobs ROLLOUT_WORLDS, COMPARE (separate worlds, 0: none)
 #   hotspots the same at HOTSPOT_WORLDS (default 1 024) worlds under cProfile: the host's 40
 #            costliest functions (rollout_warp_hotspots.json)
 #   shared   the same with 8 drones per plume world at SHARED_WORLDS (default 16,128) plume worlds
@@ -25,11 +25,11 @@ start_log rollout.log
 # ROLL_EXTRA: more rollout options for every step (e.g. --sor-chunk-worlds 32)
 ROLL=(bench rollout --device cuda --steps 20 --warmup 200 --forward-backend warp ${ROLL_EXTRA:-})
 for s in $STEPS; do case $s in
-  warp) step warp 270 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${ROLLOUT_WORLDS:-16,128,1024}" --compare 16 \
+  warp) step warp 420 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${ROLLOUT_WORLDS:-16,128,1024}" --compare "${COMPARE:-16}" \
           --workers '' --json "$OUT/rollout_warp.json" ;;
   hotspots) step hotspots 100 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${HOTSPOT_WORLDS:-1024}" --steps 10 --compare 0 \
           --workers '' --hotspots 40 --json "$OUT/rollout_warp_hotspots.json" ;;
-  shared) step shared 120 $G "${ROLL[@]}" --drones-per-plume 8 --nworld "${SHARED_WORLDS:-16,128}" --compare 0 --workers '' \
+  shared) step shared 300 $G "${ROLL[@]}" --drones-per-plume 8 --nworld "${SHARED_WORLDS:-16,128}" --compare 0 --workers '' \
           --json "$OUT/rollout_warp_8x.json" ;;
   workers) step workers 300 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${WORLDS:-1024}" --compare 0 \
           --workers "${WORKERS:-4,8}" --json "$OUT/rollout_workers.json" ;;

@@ -20,6 +20,7 @@ Everything is batched over worlds (leading axis W).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,8 +40,19 @@ from .safety.rcbf import RCBF
 from .sensing import compress, detected, signal
 from .state import build_state
 from .timing import BlockTimer
+from .warp_util import priority_stream, resolve_device
 
 METHODS = ("emgr", "emgr-pf-kl", "sac")
+
+
+def _on_priority_stream(method):
+    """An Onboard method whose device work (warp backend on a GPU) runs on the high-priority stream
+    (warp_util.priority_stream), ahead of the plume step in flight."""
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        with priority_stream(self.stream_device):
+            return method(self, *args, **kwargs)
+    return run
 
 
 @dataclass(frozen=True)
@@ -69,16 +81,23 @@ class Onboard:
                  device: str = "cpu"):
         if method not in METHODS:
             raise ConfigError(f"method = {method!r} is not one of {list(METHODS)}")
-        self.cfg = cfg = cfg or AutonomyConfig()
+        cfg = cfg or AutonomyConfig()
+        # with forward.backend "warp" the forward model, the MLE's search, the particle ensembles and
+        # the planner's work run on `device` (the plume's); the rest in numpy
+        self.on_device = cfg.forward.backend == "warp"
+        self.stream_device = resolve_device(device) if self.on_device else "cpu"
+        with priority_stream(self.stream_device):
+            self._build(plume_cfg, nworld, method, cfg, seeds, timer, device)
+
+    def _build(self, plume_cfg, nworld, method, cfg, seeds, timer, device) -> None:
+        """The blocks and the per-world state of the stack (their device arrays made on its stream)."""
+        self.cfg = cfg
         self.plume_cfg, self.nworld, self.method = plume_cfg, int(nworld), method
         self.use_pf = method in ("emgr-pf-kl", "sac")
         self.use_rl = method == "sac"
         self.timer = timer or BlockTimer()
         W = self.nworld
         seeds = np.arange(W) if seeds is None else np.asarray(seeds, dtype=np.int64).reshape(W)
-        # with forward.backend "warp" the forward model, the MLE's search, the particle ensembles and
-        # the planner's work run on `device` (the plume's); the rest in numpy
-        self.on_device = cfg.forward.backend == "warp"
         self.mle = MLE(cfg.mle, plume_cfg, W, sensor_cfg=cfg.sensor, forward_cfg=cfg.forward, device=device)
         filter_class = DeviceParticleFilter if self.on_device else ParticleFilter
         self.pf = filter_class(cfg.pf, plume_cfg, W, seed=seeds, sensor_cfg=cfg.sensor, forward_cfg=cfg.forward,
@@ -102,6 +121,7 @@ class Onboard:
         self.v_search = np.zeros((W, 3))
 
     # --- episode bookkeeping ---
+    @_on_priority_stream
     def reset(self, r0, worlds=None, seeds=None) -> None:
         """Start new episodes in the given worlds (index array; None: all) with the drones at r0
         (W, 3) [m] (full length; only the rows of `worlds` are used): every estimator, Gramian and
@@ -119,6 +139,7 @@ class Onboard:
             a[idx] = 0
         self.theta_hat[idx] = self.mle.bounds.mean(axis=1)
 
+    @_on_priority_stream
     def initial_state(self, r, wind, y) -> np.ndarray:
         """The state (W,15) of drones that have just been reset, from a measurement at their spawn,
         without feeding it to the estimators (it changes no block's state)."""
@@ -134,6 +155,7 @@ class Onboard:
                            cfg=cfg.state, domain=self.plume_cfg.domain)
 
     # --- first half of a step ---
+    @_on_priority_stream
     def perceive(self, r, wind, y, active=None) -> np.ndarray:
         """Run estimation, fusion, Gramians, planner and supervisor; return the 15-D state (W,15).
         `active` (W,) bool: worlds whose episode is over (False) feed no estimator (saves their cost)."""
@@ -198,6 +220,7 @@ class Onboard:
         return self._state(r, wind, sig, det)
 
     # --- second half of a step ---
+    @_on_priority_stream
     def act(self, action, r, obstacles, counts) -> tuple:
         """u_safe (W,3) from the policy's action (W,3) in [-1,1] (ignored unless method 'sac'), and
         an info dict: 'u_blend', 'u_safe', 'phase', 'w_act', 'w_fuse', plus the RCBF's statistics."""

@@ -13,7 +13,7 @@ import torch
 import warp as wp
 
 from .config import ConfigError
-from .warp_util import resolve_device
+from .warp_util import resolve_device, torch_stream
 
 __all__ = ["philox_words", "world_sequences", "stream_keys", "Streams"]
 
@@ -103,7 +103,6 @@ class Streams:
         self.torch_device = torch.device(self.device)
         self.keys = torch.as_tensor(self._packed(stream_keys(seed, nworld)), device=self.torch_device)
         self.calls = torch.zeros(nworld, dtype=torch.int64, device=self.torch_device)
-        self._stream = wp.stream_from_torch(self.torch_device) if self.device != "cpu" else None   # torch's
 
     def reseed(self, rows, seeds) -> None:
         """Restart the streams of worlds rows (n,) from their seeds (n,) (one per world)."""
@@ -132,7 +131,8 @@ class Streams:
         out = torch.empty((len(keys), m), dtype=torch.float64, device=self.torch_device)
         if out.numel():
             wp.launch(_draw, dim=out.shape, inputs=[wp.from_torch(keys), wp.from_torch(calls), int(normal)],
-                      outputs=[wp.from_torch(out)], device=self.device, stream=self._stream)
+                      outputs=[wp.from_torch(out)], device=self.device,
+                      stream=torch_stream(self.device))
             if rows is None:             # after the launch on the same stream, which reads calls
                 self.calls += 1
             else:

@@ -1,5 +1,7 @@
-"""Warp start-up and device names shared by every Warp module."""
+"""Warp start-up, device names and the CUDA streams shared by every Warp module."""
 from __future__ import annotations
+
+import contextlib
 
 import warp as wp
 
@@ -31,7 +33,7 @@ def resolve_device(device: str) -> str:
 
 
 def device_sync(device: str):
-    """A function that waits for the kernels queued on `device`'s main streams, Warp's and torch's
+    """A function that waits for the kernels queued on `device`'s current streams, Warp's and torch's
     (for timing), or None on the CPU, whose Warp kernels finish before their launch returns. A plume
     step in flight on its own stream (PlumeWorld.step_async) is not waited for: the block that
     finishes it pays what of it the host did not hide."""
@@ -40,10 +42,54 @@ def device_sync(device: str):
         return None
     import torch
 
-    torch_stream = torch.cuda.current_stream(torch.device(name))
-
     def wait():
         wp.synchronize_stream(wp.get_stream(name))
-        torch_stream.synchronize()
+        torch.cuda.current_stream(torch.device(name)).synchronize()
 
     return wait
+
+
+_warp_streams: dict = {}      # Warp's handles on torch's streams, by CUDA stream handle
+_priority_streams: dict = {}  # the high-priority torch stream of each device
+
+
+def torch_stream(device: str):
+    """Warp's handle on torch's current stream of `device` (None on the CPU): estimators that mix
+    torch and Warp launch there, in order with their torch work."""
+    if device == "cpu":
+        return None
+    import torch
+
+    stream = torch.cuda.current_stream(torch.device(device))
+    handle = _warp_streams.get(stream.cuda_stream)
+    if handle is None:
+        handle = _warp_streams[stream.cuda_stream] = wp.stream_from_torch(stream)
+    return handle
+
+
+@contextlib.contextmanager
+def priority_stream(device: str):
+    """Within the block, torch's and Warp's current stream of `device` is a high-priority stream,
+    ordered after the work queued on torch's stream before the block and before the work queued after
+    it. The onboard autonomy runs there, so that its short kernels pass the plume's long ones
+    (PlumeWorld.step_async, on a stream of default priority) instead of queueing behind them. Nothing
+    on the CPU."""
+    if device == "cpu":
+        yield
+        return
+    import torch
+
+    dev = torch.device(device)
+    outer = torch.cuda.current_stream(dev)
+    if outer.priority < 0:                       # already inside such a block
+        yield
+        return
+    inner = _priority_streams.get(dev)
+    if inner is None:
+        inner = _priority_streams[dev] = torch.cuda.Stream(dev, priority=-1)
+    inner.wait_stream(outer)
+    try:
+        with torch.cuda.stream(inner), wp.ScopedStream(torch_stream(device), sync_enter=False):
+            yield
+    finally:
+        outer.wait_stream(inner)

@@ -29,3 +29,22 @@ def test_cuda_mission_with_the_plume_overlapped_changes_nothing_bit_for_bit():
     assert sum(np.sum(x) for x in runs[0][4::6]) >= 8                # time-outs and the re-sampling
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
+
+
+def test_the_priority_stream_runs_its_work_between_the_work_before_and_after_it():
+    """warp_util.priority_stream: inside, torch's and Warp's current stream is one stream of high
+    priority; its kernels see what was queued before the block, and work after the block sees theirs."""
+    import torch
+
+    from gsl_mujoco.warp_util import priority_stream, torch_stream
+
+    x = torch.zeros(1 << 24, device="cuda")
+    for _ in range(20):
+        x += 1.0                                      # queued before the block, on torch's stream
+    with priority_stream("cuda:0"):
+        inner = torch.cuda.current_stream()
+        assert inner.priority < 0
+        assert wp.get_stream("cuda:0").cuda_stream == inner.cuda_stream == torch_stream("cuda:0").cuda_stream
+        x *= 3.0
+    assert torch.cuda.current_stream().priority == 0
+    assert bool(torch.all(x == 60.0))

@@ -44,7 +44,7 @@ import warp as wp
 
 from ..config import ConfigError, PlumeConfig
 from ..config.estimation import SOURCE_Z_MAX, ForwardConfig
-from ..warp_util import resolve_device
+from ..warp_util import resolve_device, torch_stream
 from . import forward_kernels as K
 from . import forward_native
 
@@ -131,14 +131,16 @@ class ForwardModel:
                             ("a_b", self.a_b), ("c_b", self.c_b), ("max_age", self.max_age),
                             ("min_speed", float(cfg.min_wind_speed))):
             setattr(self.params, name, value)
-        # on a GPU every estimator kernel, allocation and copy goes to torch's stream, in order with the
-        # torch work of the device estimators (particle filter, planner) and apart from the plume's
-        on_gpu = self.device != "cpu" and cfg.backend == "warp"
-        self._stream = wp.stream_from_torch(torch.device(self.device)) if on_gpu else None
+        # on a GPU every estimator kernel, allocation and copy goes to torch's current stream, in order
+        # with the torch work of the device estimators (particle filter, planner) and apart from the plume's
+        self._on_gpu = self.device != "cpu" and cfg.backend == "warp"
 
     def scope(self):
-        """A context in which Warp works on the estimators' stream (torch's; nothing on the CPU)."""
-        return wp.ScopedStream(self._stream, sync_enter=False) if self._stream else contextlib.nullcontext()
+        """A context in which Warp works on the estimators' stream (torch's current one; nothing on the
+        CPU)."""
+        if not self._on_gpu:
+            return contextlib.nullcontext()
+        return wp.ScopedStream(torch_stream(self.device), sync_enter=False)
 
     # --- public API ---
     def predict(self, points, wind, hypotheses) -> np.ndarray:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 import warp as wp
 
-from ..warp_util import init_warp
+from ..warp_util import init_warp, torch_stream
 
 __all__ = ["smallest_eigenvalues"]
 
@@ -65,22 +65,16 @@ def _smallest_eigenvalue(a: wp.array(dtype=wp.mat33d), out: wp.array(dtype=wp.fl
     out[i] = wp.min(wp.min(m[0, 0], m[1, 1]), m[2, 2])
 
 
-_streams: dict = {}
-
-
 def smallest_eigenvalues(a: torch.Tensor) -> torch.Tensor:
     """The smallest eigenvalue of each symmetric matrix of a (..., 3, 3) tensor, float64 (...), on a's
-    device and, on a GPU, in order on torch's stream there (the one current at the first call, kept as
-    the forward model keeps its own; no host synchronisation)."""
+    device and, on a GPU, in order on torch's current stream there (no host synchronisation)."""
     if a.shape[-2:] != (3, 3):
         raise ValueError(f"a has shape {tuple(a.shape)}; expected (..., 3, 3)")
     init_warp()
     flat = a.to(torch.float64).reshape(-1, 3, 3).contiguous()
     out = torch.empty(flat.shape[0], dtype=torch.float64, device=a.device)
     if flat.shape[0]:
-        stream = None
-        if a.is_cuda:
-            stream = _streams.get(a.device) or _streams.setdefault(a.device, wp.stream_from_torch(a.device))
-        wp.launch(_smallest_eigenvalue, dim=flat.shape[0], device=wp.device_from_torch(a.device), stream=stream,
+        device = wp.device_from_torch(a.device)
+        wp.launch(_smallest_eigenvalue, dim=flat.shape[0], device=device, stream=torch_stream(device.alias),
                   inputs=[wp.from_torch(flat, dtype=wp.mat33d)], outputs=[wp.from_torch(out)])
     return out.reshape(a.shape[:-2])
