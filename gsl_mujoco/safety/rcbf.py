@@ -21,7 +21,7 @@ from ..config import RCBFConfig
 from ..config._validate import check_array
 from .barriers import barrier_values, check_inputs, margins, num_barriers
 
-__all__ = ["RCBF", "closed_form_single", "qp_rows"]
+__all__ = ["RCBF", "barrier_lower_bounds", "closed_form_single", "qp_rows"]
 
 _dense = proxsuite.proxqp.dense
 _SOLVED = proxsuite.proxqp.PROXQP_SOLVED
@@ -37,6 +37,14 @@ def closed_form_single(u_blend, grad, rhs):
     return (gap / np.einsum("...j,...j->...", grad, grad))[..., None] * grad
 
 
+def barrier_lower_bounds(u_blend, h, grad, valid, num_obstacles: int, cfg: RCBFConfig) -> np.ndarray:
+    """The barrier rows' lower bounds (W,M) of Eq. (rcbf_qp) on grad^T u_S + eps_s:
+    -gamma_b h_eff + |grad| d_max - grad^T u_blend where valid, -inf elsewhere."""
+    h_eff = h - margins(num_obstacles, cfg)
+    rhs = -cfg.gamma_b * h_eff + np.linalg.norm(grad, axis=-1) * cfg.d_max
+    return np.where(valid, rhs - np.einsum("wmj,wj->wm", grad, u_blend), -np.inf)
+
+
 def qp_rows(u_blend, h, grad, valid, num_obstacles: int, cfg: RCBFConfig, speed_box: bool = True):
     """Rows l <= C x <= u of Eq. (rcbf_qp) for x = (u_S, eps_s), batched over worlds.
 
@@ -45,15 +53,12 @@ def qp_rows(u_blend, h, grad, valid, num_obstacles: int, cfg: RCBFConfig, speed_
     the row eps_s >= 0, and three speed rows |u_blend + u_S|_inf <= v_max (free unless speed_box).
     """
     w, m = h.shape
-    h_eff = h - margins(num_obstacles, cfg)
-    rhs = -cfg.gamma_b * h_eff + np.linalg.norm(grad, axis=-1) * cfg.d_max
-    lhs0 = np.einsum("wmj,wj->wm", grad, u_blend)
     C = np.zeros((w, m + 4, 4))
     lo = np.full((w, m + 4), -np.inf)
     hi = np.full((w, m + 4), np.inf)
     C[:, :m, :3] = grad
     C[:, :m + 1, 3] = 1.0
-    lo[:, :m] = np.where(valid, rhs - lhs0, -np.inf)
+    lo[:, :m] = barrier_lower_bounds(u_blend, h, grad, valid, num_obstacles, cfg)
     lo[:, m] = 0.0
     C[:, m + 1:, :3] = np.eye(3)
     if speed_box:
@@ -132,26 +137,33 @@ class RCBF:
             padded[:, :obstacles.shape[1]] = obstacles
             obstacles = padded
         h, grad, valid = barrier_values(r, obstacles, counts, cfg)
-        C, lo, hi = qp_rows(u_blend, h, grad, valid, cfg.max_obstacles, cfg, cfg.speed_box)
 
-        # Fast path: x = 0 is feasible, hence optimal (exact).
-        need = np.flatnonzero(np.any(lo > 0.0, axis=1) | np.any(hi < 0.0, axis=1))
+        # Fast path: x = 0 is feasible, hence optimal (exact): every barrier row's lower bound is <= 0
+        # (eps_s >= 0 is met) and, with the speed box, |u_blend|_inf <= v_max. Only the other worlds'
+        # rows are built and solved.
+        lower = barrier_lower_bounds(u_blend, h, grad, valid, cfg.max_obstacles, cfg)
+        outside = np.any(lower > 0.0, axis=1)
+        if cfg.speed_box:
+            outside |= np.any(np.abs(u_blend) > cfg.v_max, axis=1)
+        need = np.flatnonzero(outside)
         x = np.zeros((w, 4))
         iters = np.zeros(w, dtype=np.int64)
         box_dropped = np.zeros(w, dtype=bool)
         if need.size:
-            for i in need:
-                self._qps[i].update(C=C[i], l=lo[i], u=hi[i], mu_in=self._mu_in)
+            C, lo, hi = qp_rows(u_blend[need], h[need], grad[need], valid[need], cfg.max_obstacles, cfg,
+                                cfg.speed_box)
+            for j, i in enumerate(need):
+                self._qps[i].update(C=C[j], l=lo[j], u=hi[j], mu_in=self._mu_in)
             self._solve(need, x, iters)
-            relaxed = need[x[need, 3] > cfg.slack_tol] if cfg.speed_box else need[:0]
+            relaxed = np.flatnonzero(x[need, 3] > cfg.slack_tol) if cfg.speed_box else need[:0]
             if relaxed.size:
                 # Safety over speed: solve those worlds again without the speed box.
                 m = self.num_barriers
-                for i in relaxed:
-                    lo[i, m + 1:], hi[i, m + 1:] = -np.inf, np.inf
-                    self._qps[i].update(l=lo[i], u=hi[i], mu_in=self._mu_in)
-                self._solve(relaxed, x, iters, parallel=False)   # rare: one by one
-                box_dropped[relaxed] = True
+                for j in relaxed:
+                    lo[j, m + 1:], hi[j, m + 1:] = -np.inf, np.inf
+                    self._qps[need[j]].update(l=lo[j], u=hi[j], mu_in=self._mu_in)
+                self._solve(need[relaxed], x, iters, parallel=False)   # rare: one by one
+                box_dropped[need[relaxed]] = True
 
         u_s = x[:, :3]
         correction = np.linalg.norm(u_s, axis=1)
