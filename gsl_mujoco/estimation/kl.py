@@ -23,8 +23,8 @@ def min_max(x, mask=None) -> np.ndarray:
     if x.ndim != 2:
         raise ValueError(f"x {x.shape} must be (W, Nb)")
     m = _mask(x, mask)
-    lo = np.min(np.where(m, x, np.inf), axis=1, keepdims=True)
-    hi = np.max(np.where(m, x, -np.inf), axis=1, keepdims=True)
+    lo = np.min(x, axis=1, keepdims=True, where=m, initial=np.inf)
+    hi = np.max(x, axis=1, keepdims=True, where=m, initial=-np.inf)
     span = hi - lo
     good = np.isfinite(span) & (span > 0)
     out = (x - np.where(good, lo, 0.0)) / np.where(good, span, 1.0)
@@ -35,8 +35,15 @@ def _log_softmax(c: np.ndarray, tau: float, m: np.ndarray) -> np.ndarray:
     z = np.where(m, c / tau, -np.inf)
     top = np.max(z, axis=1, keepdims=True)
     top = np.where(np.isfinite(top), top, 0.0)
+    z -= top
     with np.errstate(divide="ignore", invalid="ignore"):           # empty rows give NaN, masked later
-        return z - top - np.log(np.sum(np.exp(z - top), axis=1, keepdims=True))
+        return z - np.log(np.sum(_exp_where(z, m), axis=1, keepdims=True))
+
+
+def _exp_where(z: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """exp(z) where m, 0 elsewhere: the numbers of np.where(m, np.exp(z), 0) for z = -inf outside m,
+    without the exponentials of the masked-out entries (the slow path of numpy's exp at -inf)."""
+    return np.exp(z, out=np.zeros_like(z), where=m)
 
 
 def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
@@ -51,7 +58,7 @@ def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
     log_q = _log_softmax(min_max(obs, m), tau, m)
     log_p = _log_softmax(min_max(pred, m), tau, m)
     with np.errstate(invalid="ignore"):
-        terms = np.where(m, np.exp(log_q) * (log_q - log_p), 0.0)
+        terms = np.where(m, _exp_where(log_q, m) * (log_q - log_p), 0.0)
     return np.maximum(terms.sum(axis=1), 0.0)                          # >= 0 up to round-off
 
 
