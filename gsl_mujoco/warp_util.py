@@ -49,7 +49,7 @@ def device_sync(device: str):
     return wait
 
 
-_warp_streams: dict = {}      # Warp's handles on torch's streams, by CUDA stream handle
+_warp_streams: dict = {}      # Warp's handles on torch's streams, by (device, CUDA stream handle)
 _priority_streams: dict = {}  # the high-priority torch stream of each device
 
 
@@ -61,9 +61,10 @@ def torch_stream(device: str):
     import torch
 
     stream = torch.cuda.current_stream(torch.device(device))
-    handle = _warp_streams.get(stream.cuda_stream)
+    key = (stream.device, stream.cuda_stream)    # the legacy default stream is handle 0 on every device
+    handle = _warp_streams.get(key)
     if handle is None:
-        handle = _warp_streams[stream.cuda_stream] = wp.stream_from_torch(stream)
+        handle = _warp_streams[key] = wp.stream_from_torch(stream)
     return handle
 
 
