@@ -50,7 +50,7 @@ def _on_priority_stream(method):
     (warp_util.priority_stream), ahead of the plume step in flight."""
     @functools.wraps(method)
     def run(self, *args, **kwargs):
-        with priority_stream(self.stream_device):
+        with priority_stream(self._stream_device):
             return method(self, *args, **kwargs)
     return run
 
@@ -85,8 +85,8 @@ class Onboard:
         # with forward.backend "warp" the forward model, the MLE's search, the particle ensembles and
         # the planner's work run on `device` (the plume's); the rest in numpy
         self.on_device = cfg.forward.backend == "warp"
-        self.stream_device = resolve_device(device) if self.on_device else "cpu"
-        with priority_stream(self.stream_device):
+        self._stream_device = resolve_device(device) if self.on_device else "cpu"
+        with priority_stream(self._stream_device):
             self._build(plume_cfg, nworld, method, cfg, seeds, timer, device)
 
     def _build(self, plume_cfg, nworld, method, cfg, seeds, timer, device) -> None:
@@ -218,6 +218,11 @@ class Onboard:
                 w_act, _ = self.supervisor.step(r, self.theta_hat, self.d_kl, self.n_void)
                 self.w_act = np.where(tracking, w_act, 0.0)
         return self._state(r, wind, sig, det)
+
+    @_on_priority_stream
+    def posterior_shift(self, worlds) -> np.ndarray:
+        """Delta W1 of Eq. (r_emd) (n,) of the worlds (n,): the particle filter's posterior_shift."""
+        return self.pf.posterior_shift(worlds)
 
     # --- second half of a step ---
     @_on_priority_stream

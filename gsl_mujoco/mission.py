@@ -37,7 +37,7 @@ from .scene import build_model, sample_episode, sample_spawn
 from .sensing import Sensor
 from .timing import BlockTimer
 from .vehicle import make_vehicle
-from .warp_util import device_sync, priority_stream, resolve_device
+from .warp_util import device_sync, resolve_device
 
 OUTCOMES = ("success", "collision", "timeout", "resampled")
 # SOR chunk of the overlapped plume on a GPU (ours, session 18, H100, 1 024 worlds of the paper's
@@ -260,9 +260,9 @@ class Mission:
         # the posterior each world had before this step's update (every Phase-1 world was updated).
         delta_w1 = np.zeros(self.nworld)
         moved = np.flatnonzero(live & (phase == 1)) if self.onboard.use_pf else np.array([], int)
-        with t("reward_w1"), priority_stream(self.onboard.stream_device):
+        with t("reward_w1"):
             if moved.size:
-                delta_w1[moved] = self.onboard.pf.posterior_shift(moved)
+                delta_w1[moved] = self.onboard.posterior_shift(moved)
         u_s = u_safe - safety["u_blend"]
         reward, terms = step_reward(cfg, delta_w1, r_prev, r, theta, u_s, success, timeout, collision)
         reward = np.where(live, reward, 0.0)
