@@ -82,6 +82,24 @@ def test_planner_wind_filter_and_sensor_on_cuda_follow_the_cpu_ones():
     np.testing.assert_allclose(out["cuda"][3], out["cpu"][3], rtol=1e-13, atol=0)
 
 
+def test_kl_detector_on_cuda_follows_the_cpu_one():
+    """window_mismatch with the predictions and the KL on the card: the scores of the CPU's (float32
+    forward kernels differ in the last bits; the softmax turns that into ~1e-6 relative)."""
+    from gsl_mujoco.config import KLConfig
+    from gsl_mujoco.estimation.kl import window_mismatch
+
+    src, wind, path = survey(16, seed=7)
+    model, cfg = ForwardModel(PLUME), KLConfig()
+    mle = MLE(MLEConfig(alpha=0.0, window=len(path)), PLUME, 16)
+    for r in path:
+        mle.add(model.at(r[:, None], wind, src)[:, 0], r, wind)
+    theta = src + np.random.default_rng(2).normal(0.0, 5.0, src.shape)
+    scores = [window_mismatch(mle.newest(np.arange(16), cfg.buffer), theta, ForwardModel(PLUME, WARP, device), cfg)
+              for device in ("cpu", "cuda")]
+    assert scores[0].max() > 0.05
+    np.testing.assert_allclose(scores[1], scores[0], rtol=1e-4, atol=1e-9)
+
+
 def test_a_warp_backend_mission_runs_on_cuda():
     """The closed loop with the estimators on the card: finite states and rewards, drones that track,
     and a plume world's seed that changes only its own drones (needs MuJoCo: skipped with Warp alone,

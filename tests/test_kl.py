@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gsl_mujoco.config import ConfigError, KLConfig, MLEConfig, PlumeConfig
+from gsl_mujoco.config import ConfigError, ForwardConfig, KLConfig, MLEConfig, PlumeConfig
 from gsl_mujoco.estimation.forward import ForwardModel
 from gsl_mujoco.estimation.kl import kl_mismatch, min_max, window_mismatch
 from gsl_mujoco.estimation.mle import MLE
@@ -71,3 +71,30 @@ def test_window_mismatch_small_at_truth_large_elsewhere():
     assert at_truth[0] < 1e-6 and wrong[0] > 0.5
     with pytest.raises(ConfigError, match="tau"):
         KLConfig(tau=0.0)
+
+
+def test_window_mismatch_on_the_warp_backend_packs_each_world_s_samples():
+    """The warp backend's path (one packed upload, predictions and KL on the model's device) scores
+    each world as kl_mismatch does on that model's own predictions: windows of different fill (one
+    empty) and a wrong hypothesis per world, so a swapped or shifted row would show."""
+    plume, cfg = PlumeConfig(), KLConfig(buffer=30)
+    model = ForwardModel(plume, ForwardConfig(backend="warp"))
+    mle = MLE(MLEConfig(alpha=0.0, window=40), plume, nworld=3, forward_cfg=ForwardConfig(backend="warp"))
+    src, wind = np.array([[100.0, 60.0, 4.0], [90.0, 50.0, 2.0], [120.0, 70.0, 6.0]]), np.full((3, 3), [1.5, 0.2, 0.0])
+    for i, c in enumerate(np.linspace(-25, 25, 40)):
+        r = src + [25.0, c, 2.0]
+        mle.add(model.at(r[:, None], wind, src)[:, 0], r, wind, mask=np.array([True, i < 12, False]))
+    samples = mle.newest([0, 1, 2], cfg.buffer)
+    theta = src + [[0.0, 6.0, 0.0], [3.0, -4.0, 1.0], [0.0, 0.0, 0.0]]
+    pred = model.predict(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
+    want = kl_mismatch(samples["y"], pred, cfg.tau, samples["mask"])
+    got = window_mismatch(samples, theta, model, cfg)
+    assert want[0] > 0.1 and want[1] > 1e-3 and want[2] == 0.0
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=0.0)
+
+
+def test_kl_mismatch_takes_any_float_dtype_and_rejects_bad_masks():
+    obs = np.random.default_rng(0).random((2, 8)).astype(np.float32)
+    np.testing.assert_allclose(kl_mismatch(obs, obs[:, ::-1], 0.2), kl_mismatch(obs.astype(float), obs[:, ::-1], 0.2))
+    with pytest.raises(ValueError, match="mask"):
+        kl_mismatch(obs, obs, 0.2, np.ones((2, 7), bool))

@@ -1,7 +1,13 @@
-"""KL-divergence model-mismatch detector, Eqs. (softmax_kl, kl_mismatch) (paper III-A-3)."""
+"""KL-divergence model-mismatch detector, Eqs. (softmax_kl, kl_mismatch) (paper III-A-3).
+
+The arithmetic is torch's, in float64, on the device its inputs live on: with the forward model's
+"warp" backend on a GPU the window's predictions stay on the card and only the scores (W,) come
+back; elsewhere the host's numpy buffers are viewed as CPU tensors without a copy.
+"""
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from ..config.estimation import KLConfig
 from .forward import ForwardModel
@@ -9,62 +15,81 @@ from .forward import ForwardModel
 __all__ = ["min_max", "kl_mismatch", "window_mismatch"]
 
 
-def _mask(x: np.ndarray, mask) -> np.ndarray:
-    m = np.ones(x.shape, bool) if mask is None else np.asarray(mask, dtype=bool)
+def _tensor(x, device=None) -> torch.Tensor:
+    """x as a float64 tensor (a view of a float64 numpy array; on `device` if given)."""
+    return torch.as_tensor(np.asarray(x, dtype=float) if not torch.is_tensor(x) else x,
+                           dtype=torch.float64, device=device)
+
+
+def _mask(x: torch.Tensor, mask) -> torch.Tensor:
+    if mask is None:
+        return torch.ones(x.shape, dtype=torch.bool, device=x.device)
+    m = torch.as_tensor(np.asarray(mask, dtype=bool) if not torch.is_tensor(mask) else mask, device=x.device)
     if m.shape != x.shape:
-        raise ValueError(f"mask {m.shape} must match the buffers {x.shape}")
-    return m
+        raise ValueError(f"mask {tuple(m.shape)} must match the buffers {tuple(x.shape)}")
+    return m.to(torch.bool)
+
+
+def _min_max(x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """(x - min) / (max - min) per row over the entries where m; constant or empty rows and the
+    entries outside m -> 0."""
+    lo = torch.where(m, x, torch.inf).amin(dim=1, keepdim=True)
+    hi = torch.where(m, x, -torch.inf).amax(dim=1, keepdim=True)
+    span = hi - lo
+    good = torch.isfinite(span) & (span > 0)
+    out = (x - torch.where(good, lo, 0.0)) / torch.where(good, span, 1.0)
+    return torch.where(m & good, out, 0.0)
+
+
+def _log_softmax(c: torch.Tensor, tau: float, m: torch.Tensor) -> torch.Tensor:
+    """log softmax(c / tau) over the entries where m (Eq. softmax_kl); empty rows give NaN (masked later)."""
+    z = torch.where(m, c / tau, -torch.inf)
+    top = z.amax(dim=1, keepdim=True)
+    z = z - torch.where(torch.isfinite(top), top, 0.0)
+    return z - torch.log(torch.where(m, torch.exp(z), 0.0).sum(dim=1, keepdim=True))
+
+
+def _kl(obs: torch.Tensor, pred: torch.Tensor, tau: float, m: torch.Tensor) -> torch.Tensor:
+    log_q = _log_softmax(_min_max(obs, m), tau, m)
+    log_p = _log_softmax(_min_max(pred, m), tau, m)
+    terms = torch.where(m, torch.exp(log_q) * (log_q - log_p), 0.0)
+    return terms.sum(dim=1).clamp_min(0.0)                              # >= 0 up to round-off
 
 
 def min_max(x, mask=None) -> np.ndarray:
     """(x - min) / (max - min) per world over the masked entries of x (W,Nb); constant rows -> 0.
     Masked-out entries are returned as 0."""
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 2:
-        raise ValueError(f"x {x.shape} must be (W, Nb)")
-    m = _mask(x, mask)
-    lo = np.min(x, axis=1, keepdims=True, where=m, initial=np.inf)
-    hi = np.max(x, axis=1, keepdims=True, where=m, initial=-np.inf)
-    span = hi - lo
-    good = np.isfinite(span) & (span > 0)
-    out = (x - np.where(good, lo, 0.0)) / np.where(good, span, 1.0)
-    return np.where(m & good, out, 0.0)
-
-
-def _log_softmax(c: np.ndarray, tau: float, m: np.ndarray) -> np.ndarray:
-    z = np.where(m, c / tau, -np.inf)
-    top = np.max(z, axis=1, keepdims=True)
-    top = np.where(np.isfinite(top), top, 0.0)
-    z -= top
-    with np.errstate(divide="ignore", invalid="ignore"):           # empty rows give NaN, masked later
-        return z - np.log(np.sum(_exp_where(z, m), axis=1, keepdims=True))
-
-
-def _exp_where(z: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """exp(z) where m, 0 elsewhere: the numbers of np.where(m, np.exp(z), 0) for z = -inf outside m,
-    without the exponentials of the masked-out entries (the slow path of numpy's exp at -inf)."""
-    return np.exp(z, out=np.zeros_like(z), where=m)
+    x = _tensor(x)
+    if x.dim() != 2:
+        raise ValueError(f"x {tuple(x.shape)} must be (W, Nb)")
+    return _min_max(x, _mask(x, mask)).numpy()
 
 
 def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
     """D_KL(q || p) (W,) of Eq. (kl_mismatch), q = softmax(min_max(obs) / tau), p likewise from pred
     (Eq. (softmax_kl)), over the masked entries of the buffers obs, pred (W,Nb). 0 for an empty row."""
-    obs, pred = np.asarray(obs, dtype=float), np.asarray(pred, dtype=float)
-    if obs.shape != pred.shape or obs.ndim != 2:
-        raise ValueError(f"obs {obs.shape} and pred {pred.shape} must both be (W, Nb)")
+    obs, pred = _tensor(obs), _tensor(pred)
+    if obs.shape != pred.shape or obs.dim() != 2:
+        raise ValueError(f"obs {tuple(obs.shape)} and pred {tuple(pred.shape)} must both be (W, Nb)")
     if not tau > 0:
         raise ValueError(f"tau = {tau!r} must be > 0")
-    m = _mask(obs, mask)
-    log_q = _log_softmax(min_max(obs, m), tau, m)
-    log_p = _log_softmax(min_max(pred, m), tau, m)
-    with np.errstate(invalid="ignore"):
-        terms = np.where(m, _exp_where(log_q, m) * (log_q - log_p), 0.0)
-    return np.maximum(terms.sum(axis=1), 0.0)                          # >= 0 up to round-off
+    return _kl(obs, pred, float(tau), _mask(obs, mask)).numpy()
 
 
 def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) -> np.ndarray:
     """D_KL over the samples of MLE.newest(worlds, cfg.buffer) ('y', 'r', 'wind', 'mask'), predicted
-    at theta (W,3) with each sample's filtered wind -> (W,)."""
+    at theta (W,3) with each sample's filtered wind -> (W,). With the forward model's "warp" backend
+    the samples go to its device in two uploads (y and mask in float64, the float32 inputs of the
+    forward kernel) and the scores come back in one copy."""
     theta = np.asarray(theta, dtype=float)
-    pred = forward.predict(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
-    return kl_mismatch(samples["y"], pred, cfg.tau, samples["mask"])
+    if forward.cfg.backend != "warp":
+        pred = forward.predict(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
+        return kl_mismatch(samples["y"], pred, cfg.tau, samples["mask"])
+    y, m = np.asarray(samples["y"], dtype=float), np.asarray(samples["mask"], dtype=bool)
+    n, k = y.shape
+    scores = _tensor(np.concatenate([y, m], axis=1), forward.device)              # (n, 2k) float64
+    points = torch.as_tensor(np.concatenate([np.reshape(samples["r"], (-1, 3)), np.reshape(samples["wind"], (-1, 3)),
+                                             theta], dtype=np.float32), device=forward.device)
+    pred = forward.predict_on_device(points[:n * k].view(n, k, 3), points[n * k:2 * n * k].view(n, k, 3),
+                                     points[2 * n * k:].view(n, 1, 3))[:, 0, :]
+    return _kl(scores[:, :k], pred, float(cfg.tau), scores[:, k:] > 0.5).cpu().numpy()
