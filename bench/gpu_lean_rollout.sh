@@ -10,8 +10,8 @@
 #            costliest functions (rollout_warp_hotspots.json)
 #   shared   the same with 8 drones per plume world at SHARED_WORLDS (default 16,128) plume worlds
 #            (rollout_warp_8x.json)
-#   workers  the vector env's plume worlds (WORLDS, default 1024) over WORKERS processes
-#            (rollout_workers.json)
+#   workers  the vector env's plume worlds (WORLDS, default 1024, each WORKERS_DPP drones, default 1)
+#            over WORKERS processes (rollout_workers.json)
 #   mtests   the CUDA Mission tests (the plume's step overlapped changes nothing)
 #   overlap  the paper's setting at ROLLOUT_WORLDS (default 1024) profiled, then unprofiled with the
 #            plume's step overlapped and not (OVERLAP_WORLDS, default 1024), and batched vs 16
@@ -31,7 +31,7 @@ for s in $STEPS; do case $s in
           --workers '' --hotspots 40 --json "$OUT/rollout_warp_hotspots.json" ;;
   shared) step shared 300 $G "${ROLL[@]}" --drones-per-plume 8 --nworld "${SHARED_WORLDS:-16,128}" --compare 0 --workers '' \
           --json "$OUT/rollout_warp_8x.json" ;;
-  workers) step workers 300 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${WORLDS:-1024}" --compare 0 \
+  workers) step workers 420 $G "${ROLL[@]}" --drones-per-plume "${WORKERS_DPP:-1}" --nworld "${WORLDS:-1024}" --compare 0 \
           --workers "${WORKERS:-4,8}" --json "$OUT/rollout_workers.json" ;;
   mtests) step mtests 120 python3 -m pytest -q -p no:cacheprovider tests/test_mission_devices.py ;;
   overlap) step overlap 420 $G "${ROLL[@]}" --drones-per-plume 1 --nworld "${ROLLOUT_WORLDS:-1024}" --compare 16 \
