@@ -54,7 +54,7 @@ class Mission:
                  plume_cfg: PlumeConfig | None = None, autonomy_cfg: AutonomyConfig | None = None,
                  reward_cfg: RewardConfig | None = None, model=None, profile: bool = False,
                  autonomy_overrides: dict | None = None, overlap_plume: bool | None = None,
-                 sor_chunk_worlds: int | None = None):
+                 sor_chunk_worlds: int | None = None, sor_streams: int = 1):
         check_int("nplume", nplume, 1)
         check_int("drones_per_plume", drones_per_plume, 1)
         task = stage if isinstance(stage, TaskConfig) else stage_config(stage)
@@ -79,7 +79,8 @@ class Mission:
         self.overlap_plume = bool(overlap_plume)
         if sor_chunk_worlds is None:
             sor_chunk_worlds = OVERLAP_SOR_CHUNK_WORLDS if gpu and self.overlap_plume else 0
-        self.plume = PlumeWorld(self.plume_cfg, self.nplume, device, sor_chunk_worlds=sor_chunk_worlds)
+        self.plume = PlumeWorld(self.plume_cfg, self.nplume, device, sor_chunk_worlds=sor_chunk_worlds,
+                                sor_streams=sor_streams)
         # with the warp backend (GPU rollouts) the sensor noise is drawn there too, for all drones at once
         on_device = self.autonomy_cfg.forward.backend == "warp"
         self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=0, device=self.plume.device if on_device else None)

@@ -43,17 +43,29 @@ def test_cuda_graph_replay_equals_eager_steps():
     np.testing.assert_array_equal(c_graph, c_eager)
 
 
-def test_cuda_sor_by_chunks_of_worlds_equals_all_worlds_at_once():
-    """WindField.sor_chunk_worlds changes the launch order only (the worlds are independent)."""
+@pytest.mark.parametrize("graph", [False, True])
+def test_cuda_sor_by_chunks_of_worlds_equals_all_worlds_at_once(graph):
+    """WindField.sor_chunk_worlds changes the launch order only (the worlds are independent), and so
+    do sor_streams (the chunks on three streams, forked from and joined to the current one, eagerly
+    and captured in a graph)."""
     fields = []
-    for chunk in (0, 2):
-        wind = WindField(CFG, 3, "cuda", sor_chunk_worlds=chunk)
-        wind.reset([1, 2, 3], np.repeat(OBSTACLES, 3, axis=0), [2, 1, 0], direction=[0.3, 1.0, 2.0])
-        for _ in range(10):
-            wind.step()
+    for chunk, streams in ((0, 1), (2, 1), (1, 3), (2, 2)):
+        wind = WindField(CFG, 5, "cuda", sor_chunk_worlds=chunk, sor_streams=streams)
+        wind.reset([1, 2, 3, 4, 5], np.repeat(OBSTACLES, 5, axis=0), [2, 1, 0, 2, 1],
+                   direction=[0.3, 1.0, 2.0, 4.0, 5.0])
+        wind.step()
+        if graph:
+            with wp.ScopedCapture(device=wind.device) as capture:
+                for _ in range(9):
+                    wind.step()
+            wp.capture_launch(capture.graph)
+        else:
+            for _ in range(9):
+                wind.step()
         fields.append((wind.velocity.numpy(), wind.pressure.numpy()))
-    np.testing.assert_array_equal(fields[0][0], fields[1][0])
-    np.testing.assert_array_equal(fields[0][1], fields[1][1])
+    for velocity, pressure in fields[1:]:
+        np.testing.assert_array_equal(fields[0][0], velocity)
+        np.testing.assert_array_equal(fields[0][1], pressure)
 
 
 def test_cuda_step_async_reads_the_present_until_finish_then_equals_step():

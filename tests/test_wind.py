@@ -98,6 +98,8 @@ def test_gpu_launch_layout_gives_the_cpu_result(order):
         assert np.array_equal(fields[0][0], velocity) and np.array_equal(fields[0][1], pressure)
     with pytest.raises(ConfigError, match=r"sor_chunk_worlds = -1 is outside the allowed range \[0, inf\]"):
         WindField(PlumeConfig(grid=GRID), sor_chunk_worlds=-1)
+    with pytest.raises(ConfigError, match=r"sor_streams = 0 is outside the allowed range \[1, 8\]"):
+        WindField(PlumeConfig(grid=GRID), sor_streams=0)
 
 
 def test_no_mean_flow_into_obstacles():

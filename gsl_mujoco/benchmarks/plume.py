@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sor-chunks", type=int_list_or_none, default="",
                         help="comma list of WindField.sor_chunk_worlds to time besides 0 (all worlds at once) in "
                              "each --graph-worlds run: GPU layout, the SOR sweeps of that many worlds at a time")
+    parser.add_argument("--sor-streams", type=int_list_or_none, default="",
+                        help="comma list of WindField.sor_streams to time besides 1 with each --sor-chunks entry "
+                             "(CUDA: the chunks take turns on that many streams)")
 
 
 def _median_ms(fn, repeats: int, sync) -> float:
@@ -86,15 +89,16 @@ def _open_plume(cfg, nworld: int, device: str, **kw):
     return world
 
 
-def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync, sor_chunk_worlds: int = 0) -> dict:
+def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync, sor_chunk_worlds: int = 0,
+                sor_streams: int = 1) -> dict:
     """Median ms of `STEPS_PER_REPEAT` fluid steps of `nworld` worlds replayed from one captured graph,
     and of their SOR solves alone (GPU layout), with the bandwidth the solves reached on their
     SOR_BYTES_PER_CELL (docs/ROOFLINE.md section 13)."""
     import warp as wp
 
-    wind = _open_wind(cfg, nworld, device, sor_chunk_worlds=sor_chunk_worlds)
+    wind = _open_wind(cfg, nworld, device, sor_chunk_worlds=sor_chunk_worlds, sor_streams=sor_streams)
     wind.step()                                        # kernels loaded before the capture
-    out = {"worlds": nworld, "sor_chunk_worlds": sor_chunk_worlds}
+    out = {"worlds": nworld, "sor_chunk_worlds": sor_chunk_worlds, "sor_streams": sor_streams}
     for key, one_step in (("ms_per_step", wind.step), ("sor_ms_per_step", lambda: wind._sor_solve(cfg.sor_iterations))):
         with wp.ScopedCapture(device=device) as capture:
             for _ in range(STEPS_PER_REPEAT):
@@ -194,8 +198,9 @@ def run(args) -> dict:
     out["wind_worlds"] = WIND_WORLDS
 
     # --- the fluid step as one graph, per batch size (the rollout's path) ---
-    out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync, chunk)
-                         for n in args.graph_worlds for chunk in [0, *args.sor_chunks] if chunk < n]
+    out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync, chunk, streams)
+                         for n in args.graph_worlds for chunk in [0, *args.sor_chunks] if chunk < n
+                         for streams in ([1] if chunk == 0 else sorted({1, *args.sor_streams}))]
 
     # --- CPU: the control step of WIND_WORLDS worlds in one thread vs one share per core, interleaved ---
     if device == "cpu":

@@ -46,6 +46,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--sor-chunk-worlds", type=int, default=None, metavar="N",
                         help="GPU: the plume's SOR sweeps N worlds at a time (WindField.sor_chunk_worlds; 0: all "
                              "worlds in each launch; default: the Mission's, 32 on a GPU with the overlap, else 0)")
+    parser.add_argument("--sor-streams", type=int, default=1, metavar="N",
+                        help="GPU: the SOR chunks take turns on N streams (WindField.sor_streams)")
     parser.add_argument("--workers", type=int_list_or_none, default="1,2",
                         help="process counts to compare on the vector env, with the largest --nworld plume "
                              "worlds and each --drones-per-plume ('' skips)")
@@ -82,6 +84,23 @@ def memory_bytes(device: str):
         return None
 
 
+def release_device_memory(device: str) -> None:
+    """Free what earlier runs of this process left on a CUDA device (torch's cache, Warp's memory
+    pool), so that the next run, or a worker process, finds the card's memory; nothing on a CPU."""
+    gc.collect()
+    if not device.startswith("cuda"):
+        return
+    import torch
+    import warp as wp
+
+    wp.synchronize_device(device)
+    torch.cuda.empty_cache()
+    kept = wp.get_mempool_release_threshold(device)
+    wp.set_mempool_release_threshold(device, 0)       # releases the pool's free blocks at the next sync
+    wp.synchronize_device(device)
+    wp.set_mempool_release_threshold(device, kept)
+
+
 def mission_kwargs(args) -> dict:
     """Mission keywords of the options: the forward model's backend, the plume's overlap and SOR chunk,
     and the plume's grid if given."""
@@ -89,7 +108,7 @@ def mission_kwargs(args) -> dict:
 
     kw = {"autonomy_overrides": {"forward.backend": args.forward_backend},
           "overlap_plume": {"auto": None, "on": True, "off": False}[args.overlap_plume],
-          "sor_chunk_worlds": args.sor_chunk_worlds}
+          "sor_chunk_worlds": args.sor_chunk_worlds, "sor_streams": args.sor_streams}
     if args.plume_grid:
         if len(args.plume_grid) != 3:
             raise ConfigError(f"--plume-grid {args.plume_grid}: give three cell counts NX,NY,NZ (e.g. 16,8,8)")
@@ -186,6 +205,8 @@ def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
                     "agent_steps_per_s": args.steps * env.num_envs / (time.perf_counter() - t0),
                     "phase1_fraction": tracking / (args.steps * env.num_envs)})
         env.close()
+        del env, obs, info, act
+        release_device_memory(args.device)
     return out
 
 
@@ -204,11 +225,11 @@ def run(args) -> dict:
     kw = mission_kwargs(args)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
            "forward_backend": args.forward_backend, "overlap_plume": args.overlap_plume,
-           "sor_chunk_worlds": args.sor_chunk_worlds, "runs": [],
+           "sor_chunk_worlds": args.sor_chunk_worlds, "sor_streams": args.sor_streams, "runs": [],
            "plume_grid": list(kw.get("plume_cfg", PlumeConfig()).grid)}
     for dpp in args.drones_per_plume:
         for n in args.nworld:
-            gc.collect()              # free the previous run's arrays before counting this one's
+            release_device_memory(device)     # the previous run's arrays, before counting this one's
             before = memory_bytes(device)
             m = Mission(f"stage{args.stage}", nplume=n, drones_per_plume=dpp, vehicle=args.vehicle,
                         device=device, seed=0, profile=True, **kw)
@@ -230,6 +251,7 @@ def run(args) -> dict:
         out["batched_vs_separate"] = separate_vs_batched(args, args.compare)
         save_partial(out)
     if args.workers:
+        release_device_memory(device)
         plumes = max(args.nworld)
         out["workers"] = [row for dpp in args.drones_per_plume
                           for row in workers_comparison(args, args.workers, plumes, dpp)]

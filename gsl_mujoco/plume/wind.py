@@ -26,6 +26,7 @@ means of u.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
@@ -58,11 +59,12 @@ class WindField:
     "projection", "total"}, synchronising the device between phases. layout: the launch layout,
     "cpu" or "gpu" (default: the device's); the two give the same numbers. sor_chunk_worlds (GPU
     layout): run all the SOR sweeps of this many worlds before the next ones (0: every launch spans all
-    worlds); the same numbers, see _sor_solve.
+    worlds); the same numbers, see _sor_solve. sor_streams (CUDA, with chunks): the chunks take turns on
+    this many streams, so that one chunk's launches fill the gaps between another's; the same numbers.
     """
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
-                 layout: str | None = None, sor_chunk_worlds: int = 0):
+                 layout: str | None = None, sor_chunk_worlds: int = 0, sor_streams: int = 1):
         if not isinstance(cfg, PlumeConfig):
             raise ConfigError(f"cfg = {cfg!r} must be a PlumeConfig")
         if isinstance(nworld, bool) or int(nworld) != nworld or nworld < 1:
@@ -74,6 +76,8 @@ class WindField:
         self.last_timings: dict = {}
         check_int("sor_chunk_worlds", sor_chunk_worlds, 0)
         self.sor_chunk_worlds = int(sor_chunk_worlds)
+        check_int("sor_streams", sor_streams, 1, 8)
+        self.sor_streams = int(sor_streams)
         nx, ny, nz = cfg.grid
         self.shape = (self.nworld, nx, ny, nz)
         dx, dy, dz = cfg.cell_size
@@ -113,6 +117,9 @@ class WindField:
         # the SOR's colour-split scratch: the CPU layout's (projection_cpu) or the GPU's groups of 4 cells (wind_kernels)
         self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
         self._sor_split = (CPU if self._cpu_layout else K).sor_scratch(W, cfg.grid, dev)
+        # the streams besides the current one that SOR chunks take turns on (CUDA only)
+        self._side_streams = ([wp.Stream(dev) for _ in range(self.sor_streams - 1)]
+                              if dev != "cpu" and not self._cpu_layout else [])
         # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
         z = (np.arange(nz) + 0.5) * dz
         k = np.arange(nz)
@@ -325,14 +332,35 @@ class WindField:
         chunk = self.sor_chunk_worlds
         parts = ([arrays] if not chunk or chunk >= self.nworld else        # views only where chunks are asked
                  [tuple(a[lo:min(lo + chunk, self.nworld)] for a in arrays) for lo in range(0, self.nworld, chunk)])
-        for pressure, rhs, split, fluid in parts:
+        streams = self._chunk_streams(len(parts))
+        for i, (pressure, rhs, split, fluid) in enumerate(parts):
             threads = self._sor_threads(pressure.shape[0])
-            wp.launch(self._sor.split_move, dim=threads, inputs=[pressure, rhs, split, 1], device=dev)
-            for _ in range(iterations):
-                for colour in (0, 1):
-                    wp.launch(self._sor.half_sweep, dim=threads,
-                              inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour], device=dev)
-            wp.launch(self._sor.split_move, dim=threads, inputs=[pressure, rhs, split, 0], device=dev)
+            with streams[i % len(streams)]:
+                wp.launch(self._sor.split_move, dim=threads, inputs=[pressure, rhs, split, 1], device=dev)
+                for _ in range(iterations):
+                    for colour in (0, 1):
+                        wp.launch(self._sor.half_sweep, dim=threads,
+                                  inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour], device=dev)
+                wp.launch(self._sor.split_move, dim=threads, inputs=[pressure, rhs, split, 0], device=dev)
+        self._join_streams(streams)
+
+    def _chunk_streams(self, chunks: int) -> list:
+        """Contexts for the SOR chunks to take turns in: the current stream and, with sor_streams > 1 and
+        several chunks, the side streams, each made to wait for the work queued so far (a fork that a
+        graph capture records as edges)."""
+        if chunks < 2 or not self._side_streams:
+            return [contextlib.nullcontext()]
+        main = wp.get_stream(self.device)
+        for side in self._side_streams:
+            side.wait_stream(main)
+        return [contextlib.nullcontext()] + [wp.ScopedStream(side, sync_enter=False) for side in self._side_streams]
+
+    def _join_streams(self, streams: list) -> None:
+        """The current stream waits for the side streams' chunks (the join of _chunk_streams)."""
+        if len(streams) > 1:
+            main = wp.get_stream(self.device)
+            for side in self._side_streams:
+                main.wait_stream(side)
 
     def _sor_threads(self, nworld: int) -> int:
         """Threads of a launch of the GPU layout's SOR kernels over nworld worlds: a group of 4 cells of a

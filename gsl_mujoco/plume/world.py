@@ -123,11 +123,12 @@ class PlumeWorld:
     """WindField + PuffSet + source (OU drift when cfg.source_drift) + clock, for nworld worlds."""
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
-                 graph: bool = True, threads: int | None = None, sor_chunk_worlds: int = 0):
+                 graph: bool = True, threads: int | None = None, sor_chunk_worlds: int = 0, sor_streams: int = 1):
         self.cfg = cfg
         self.nworld = int(nworld)
         self.device = resolve_device(device)
-        self.wind = WindField(cfg, self.nworld, self.device, profile=profile, sor_chunk_worlds=sor_chunk_worlds)
+        self.wind = WindField(cfg, self.nworld, self.device, profile=profile, sor_chunk_worlds=sor_chunk_worlds,
+                              sor_streams=sor_streams)
         self.puffs = PuffSet(cfg, self.nworld, self.device)
         self.drift = SourceDrift(cfg, self.nworld, self.device)
         self._buffers = PointBuffer(self.nworld, self.device)
