@@ -45,9 +45,10 @@ def add_arguments(parser) -> None:
                              "off and on, alternated twice (0: skip)")
     parser.add_argument("--sor-chunk-worlds", type=int, default=None, metavar="N",
                         help="GPU: the plume's SOR sweeps N worlds at a time (WindField.sor_chunk_worlds; 0: all "
-                             "worlds in each launch; default: the Mission's, 32 on a GPU with the overlap, else 0)")
-    parser.add_argument("--sor-streams", type=int, default=1, metavar="N",
-                        help="GPU: the SOR chunks take turns on N streams (WindField.sor_streams)")
+                             "worlds in each launch; default: the Mission's, 16 on a GPU with the overlap, else 0)")
+    parser.add_argument("--sor-streams", type=int, default=None, metavar="N",
+                        help="GPU: the SOR chunks take turns on N streams (WindField.sor_streams; default: the "
+                             "Mission's, 2 on a GPU with the overlap, else 1)")
     parser.add_argument("--workers", type=int_list_or_none, default="1,2",
                         help="process counts to compare on the vector env, with the largest --nworld plume "
                              "worlds and each --drones-per-plume ('' skips)")
@@ -178,7 +179,8 @@ def overlap_comparison(args, n: int, dpp: int, rounds: int = 2) -> dict:
     return {"plume_worlds": n, "drones_per_plume": dpp, "off_agent_steps_per_s": rates["off"],
             "on_agent_steps_per_s": rates["on"], "speedup": float(np.median(rates["on"]) / np.median(rates["off"])),
             "phase1_fraction": {name: k / (rounds * args.steps * n * dpp) for name, k in tracking.items()},
-            "sor_chunk_worlds": {name: m.plume.wind.sor_chunk_worlds for name, m in missions.items()}}
+            "sor_chunk_worlds": {name: m.plume.wind.sor_chunk_worlds for name, m in missions.items()},
+            "sor_streams": {name: m.plume.wind.sor_streams for name, m in missions.items()}}
 
 
 def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
