@@ -87,9 +87,9 @@ def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) 
         return kl_mismatch(samples["y"], pred, cfg.tau, samples["mask"])
     y, m = np.asarray(samples["y"], dtype=float), np.asarray(samples["mask"], dtype=bool)
     n, k = y.shape
-    scores = _tensor(np.concatenate([y, m], axis=1), forward.device)              # (n, 2k) float64
+    y_and_mask = _tensor(np.concatenate([y, m], axis=1), forward.device)          # (n, 2k) float64
     points = torch.as_tensor(np.concatenate([np.reshape(samples["r"], (-1, 3)), np.reshape(samples["wind"], (-1, 3)),
                                              theta], dtype=np.float32), device=forward.device)
     pred = forward.predict_on_device(points[:n * k].view(n, k, 3), points[n * k:2 * n * k].view(n, k, 3),
                                      points[2 * n * k:].view(n, 1, 3))[:, 0, :]
-    return _kl(scores[:, :k], pred, float(cfg.tau), scores[:, k:] > 0.5).cpu().numpy()
+    return _kl(y_and_mask[:, :k], pred, float(cfg.tau), y_and_mask[:, k:] > 0.5).cpu().numpy()
