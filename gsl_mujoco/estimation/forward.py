@@ -145,16 +145,9 @@ class ForwardModel:
     # --- public API ---
     def predict(self, points, wind, hypotheses) -> np.ndarray:
         """points (W,N,3), wind (W,3) or (W,N,3), hypotheses (W,H,3) -> C (W,H,N) [kg/m^3]."""
+        if self.cfg.backend == "warp":
+            return self.predict_uploaded(points, wind, hypotheses).cpu().numpy()
         r, u, th = self._inputs(points, wind, hypotheses)
-        if self.cfg.backend == "warp":                               # one upload for the three inputs
-            n = r.shape[0] * r.shape[1]
-            with self.scope():
-                packed = self._vec3(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]))
-                views = [packed[:n].reshape(r.shape[:2]), packed[n:2 * n].reshape(r.shape[:2]),
-                         packed[2 * n:].reshape(th.shape[:2])]
-                out = wp.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=float, device=self.device)
-                wp.launch(K.predict, dim=out.shape, inputs=views + [self.params], outputs=[out], device=self.device)
-                return out.numpy().astype(np.float64)
         u = self._floor_speed(np.asarray(u)[:, None])                 # (W,1,N,3)
         axes = lambda x: [np.ascontiguousarray(x[..., i]) for i in range(3)]   # (W,1,N) each, unit stride
         r_axes, u_axes = axes(r[:, None]), axes(u)
@@ -180,6 +173,16 @@ class ForwardModel:
             wp.launch(K.predict, dim=out.shape, inputs=[vec3(r), vec3(u), vec3(th), self.params],
                       outputs=[wp.from_torch(out)], device=self.device)
         return out.to(torch.float64)
+
+    def predict_uploaded(self, points, wind, hypotheses):
+        """predict() of host arrays, left on the model's device: the three inputs in one upload, then
+        predict_on_device -> C (W,H,N) float64 tensor. Needs the "warp" backend."""
+        r, u, th = self._inputs(points, wind, hypotheses)
+        n = r.shape[0] * r.shape[1]
+        packed = torch.as_tensor(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]),
+                                 device=self.device)
+        return self.predict_on_device(packed[:n].view(r.shape), packed[n:2 * n].view(r.shape),
+                                      packed[2 * n:].view(th.shape))
 
     def at(self, points, wind, theta) -> np.ndarray:
         """points (W,P,3), wind (W,3), theta (W,3) -> C (W,P) [kg/m^3] for one hypothesis per world."""

@@ -79,17 +79,14 @@ def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
 def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) -> np.ndarray:
     """D_KL over the samples of MLE.newest(worlds, cfg.buffer) ('y', 'r', 'wind', 'mask'), predicted
     at theta (W,3) with each sample's filtered wind -> (W,). With the forward model's "warp" backend
-    the samples go to its device in two uploads (y and mask in float64, the float32 inputs of the
-    forward kernel) and the scores come back in one copy."""
+    the samples go to its device in two uploads (the forward kernel's float32 inputs by
+    ForwardModel.predict_uploaded, y and the mask in float64) and the scores come back in one copy."""
     theta = np.asarray(theta, dtype=float)
     if forward.cfg.backend != "warp":
         pred = forward.predict(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
         return kl_mismatch(samples["y"], pred, cfg.tau, samples["mask"])
-    y, m = np.asarray(samples["y"], dtype=float), np.asarray(samples["mask"], dtype=bool)
-    n, k = y.shape
-    y_and_mask = _tensor(np.concatenate([y, m], axis=1), forward.device)          # (n, 2k) float64
-    points = torch.as_tensor(np.concatenate([np.reshape(samples["r"], (-1, 3)), np.reshape(samples["wind"], (-1, 3)),
-                                             theta], dtype=np.float32), device=forward.device)
-    pred = forward.predict_on_device(points[:n * k].view(n, k, 3), points[n * k:2 * n * k].view(n, k, 3),
-                                     points[2 * n * k:].view(n, 1, 3))[:, 0, :]
+    pred = forward.predict_uploaded(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
+    k = pred.shape[1]
+    y_and_mask = _tensor(np.concatenate([np.asarray(samples["y"], dtype=float),
+                                         np.asarray(samples["mask"], dtype=bool)], axis=1), forward.device)
     return _kl(y_and_mask[:, :k], pred, float(cfg.tau), y_and_mask[:, k:] > 0.5).cpu().numpy()
