@@ -5,11 +5,11 @@
 # machine's own torch, numpy and pytest are used. Steps (STEPS, a space list, default all):
 #   tests       the CPU-vs-CUDA tests of the estimators and the plume
 #   estimation  ms per block at 16-4 096 worlds (estimation_warp.json)
-#   sor_chunks  the fluid step with the SOR a chunk of worlds at a time (plume_sor_chunks.json)
+#   sor_solvers the graphed fluid step with each SOR solver, BLOCKxCLUSTER (plume_sor_solvers.json)
 # JSON and run.log under $OUT (default bench/results/gpu).
 set -u
 OUT=${OUT:-bench/results/gpu}
-STEPS=${STEPS:-tests estimation sor_chunks}
+STEPS=${STEPS:-tests estimation sor_solvers}
 export OMP_NUM_THREADS=2
 . "$(dirname "$0")/lean_env.sh" || exit 3
 start_log run.log
@@ -19,7 +19,7 @@ for s in $STEPS; do case $s in
           tests/test_sym3.py ;;
   estimation) step estimation 170 $G bench estimation --device cuda --forward-backend warp \
           --worlds "${ESTIMATION_WORLDS:-16,128,1024,4096}" --repeats 5 --json "$OUT/estimation_warp.json" ;;
-  sor_chunks) step sor_chunks 150 $G bench plume --device cuda --graph-worlds "${CHUNK_WORLDS:-128,1024}" \
-          --sor-chunks "${SOR_CHUNKS:-16,32}" --repeats 3 --json "$OUT/plume_sor_chunks.json" ;;
+  sor_solvers) step sor_solvers 150 $G bench plume --device cuda --graph-worlds "${SOLVER_WORLDS:-128,1024}" \
+          --sor-solvers "${SOR_SOLVERS:-512x8,1024x4,1024x1}" --repeats 3 --json "$OUT/plume_sor_solvers.json" ;;
 esac; done
 tail -c 6000 "$LOG"

@@ -5,9 +5,11 @@ Warp compiles the GPU layout's kernels (wind_kernels.step_kernels and sor_kernel
 given SM architecture with NVRTC, which ships in warp-lang's wheel. Per kernel: PTX instructions of
 its forward entry, and among them integer divisions and remainders (each tens of instructions in
 SASS; a 64-bit one is emulated), loads and stores, and the instructions per cell (a thread of the
-step kernels handles one cell on a GPU, of the SOR kernels a group: sor_kernels' cells_per_thread).
-Only instructions are counted, not how often a branch runs them; docs/ROOFLINE.md sections 18 and 19
-compare the counts before and after the flat launches and the SOR's groups of 4 cells.
+step kernels handles one cell on a GPU). The SOR's solve loops over a world's groups, so its count is
+that of its loop bodies (the two moves of 8 cells and the half-sweep of a group of 4) and their
+bookkeeping. Only instructions are counted, not how often a branch runs them; docs/ROOFLINE.md
+sections 18, 19 and 22 compare the counts before and after the flat launches, the SOR's groups of 4
+cells and its cluster per world.
 """
 import argparse
 import json
@@ -34,8 +36,8 @@ def main() -> int:
         parser.error(f"--grid = {args.grid!r}: expected three positive integers nx,ny,nz (e.g. 64,32,32)")
     if args.arch not in wp.get_cuda_supported_archs():
         parser.error(f"--arch = {args.arch}: NVRTC here compiles for {sorted(wp.get_cuda_supported_archs())}")
-    sor = K.sor_kernels(nx, ny, nz)
-    modules = {"step_kernels": K.step_kernels(nx, ny, nz, 1).advect.module, "sor_kernels": sor.half_sweep.module}
+    sor = K.sor_kernels(nx, ny, nz, K.SOR_BLOCK_THREADS, K.SOR_CLUSTER_BLOCKS)
+    modules = {"step_kernels": K.step_kernels(nx, ny, nz, 1).advect.module, "sor_kernels": sor.solve.module}
     result = {"arch": f"sm_{args.arch}", "grid": [nx, ny, nz], "warp": wp.__version__, "kernels": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for group, module in modules.items():
@@ -43,8 +45,8 @@ def main() -> int:
                 for name, lines in entry_bodies(path.read_text()).items():
                     kernel = name.split("__locals__")[-1].split("_cuda_kernel")[0].rsplit("_", 1)[0]
                     row = counts(lines)
-                    cells = sor.cells_per_thread.get(kernel, 1) if group == "sor_kernels" else 1
-                    row.update(cells_per_thread=cells, instructions_per_cell=row["instructions"] / cells)
+                    if group == "step_kernels":
+                        row.update(instructions_per_cell=row["instructions"])
                     result["kernels"][f"{group}.{kernel}"] = row
     print(json.dumps(result, indent=1))
     return 0

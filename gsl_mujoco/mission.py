@@ -19,11 +19,8 @@ Two ways to run:
 (PlumeWorld.step_async), so that it runs while the host does the autonomy, the rewards and the
 respawns, which read the plume as the sensor saw it; the results are the same bit for bit. By
 default it is on where the step has somewhere to run: a GPU, or a CPU process with more than one core
-(worker processes have one each). ``sor_chunk_worlds`` (GPU): the plume's SOR sweeps a chunk of
-worlds at a time (WindField), the same numbers; by default OVERLAP_SOR_CHUNK_WORLDS on a GPU with the
-overlap, where the shorter launches let the autonomy's kernels in between the plume's, else 0.
-``sor_streams`` (GPU): the chunks take turns on that many streams (WindField), the same numbers; by
-default OVERLAP_SOR_STREAMS on a GPU with the overlap, else 1.
+(worker processes have one each). ``sor_solver`` (GPU): (threads per block, blocks per cluster) that
+solve a plume world's SOR (PlumeWorld), the same numbers.
 """
 from __future__ import annotations
 
@@ -42,12 +39,6 @@ from .vehicle import make_vehicle
 from .warp_util import device_sync, resolve_device
 
 OUTCOMES = ("success", "collision", "timeout", "resampled")
-# SOR chunk and streams of the overlapped plume on a GPU (ours: session 18 on an H100, chunks of 32
-# worlds gave 28 100 agent steps/s at 1 024 worlds of the paper's setting against 20 300 without; session
-# 22 on an H100, chunks of 16 worlds on 2 streams: the graphed fluid step of 1 024 worlds 15.2 -> 13.2
-# ms, the closed loop at 4 096 and 8 192 worlds 59 100 / 59 500 -> 66 700 / 66 700 agent steps/s).
-OVERLAP_SOR_CHUNK_WORLDS = 16
-OVERLAP_SOR_STREAMS = 2
 
 
 class Mission:
@@ -59,7 +50,7 @@ class Mission:
                  plume_cfg: PlumeConfig | None = None, autonomy_cfg: AutonomyConfig | None = None,
                  reward_cfg: RewardConfig | None = None, model=None, profile: bool = False,
                  autonomy_overrides: dict | None = None, overlap_plume: bool | None = None,
-                 sor_chunk_worlds: int | None = None, sor_streams: int | None = None):
+                 sor_solver: tuple | None = None):
         check_int("nplume", nplume, 1)
         check_int("drones_per_plume", drones_per_plume, 1)
         task = stage if isinstance(stage, TaskConfig) else stage_config(stage)
@@ -82,12 +73,7 @@ class Mission:
         if overlap_plume is None:
             overlap_plume = gpu or cpu_threads() > 1
         self.overlap_plume = bool(overlap_plume)
-        if sor_chunk_worlds is None:
-            sor_chunk_worlds = OVERLAP_SOR_CHUNK_WORLDS if gpu and self.overlap_plume else 0
-        if sor_streams is None:
-            sor_streams = OVERLAP_SOR_STREAMS if gpu and self.overlap_plume else 1
-        self.plume = PlumeWorld(self.plume_cfg, self.nplume, device, sor_chunk_worlds=sor_chunk_worlds,
-                                sor_streams=sor_streams)
+        self.plume = PlumeWorld(self.plume_cfg, self.nplume, device, sor_solver=sor_solver)
         # with the warp backend (GPU rollouts) the sensor noise is drawn there too, for all drones at once
         on_device = self.autonomy_cfg.forward.backend == "warp"
         self.sensor = Sensor(self.autonomy_cfg.sensor, W, seed=0, device=self.plume.device if on_device else None)

@@ -16,6 +16,7 @@ def init_warp() -> None:
     global _initialised
     if not _initialised:
         wp.config.log_level = wp.LOG_WARNING
+        wp.config.enable_cpu_blocks = True      # the SOR's block of threads per world runs on the CPU too
         wp.init()
         _initialised = True
 

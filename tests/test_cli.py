@@ -88,12 +88,12 @@ def test_bench_rollout_plume_grid_reaches_the_mission(capsys):
     for choice, on in (("on", True), ("off", False)):
         args = cli.build_parser().parse_args(["bench", "rollout", "--overlap-plume", choice])
         assert Mission("stage1", plume_cfg=PlumeConfig(grid=(8, 4, 4)), **rollout.mission_kwargs(args)).overlap_plume == on
-    args = cli.build_parser().parse_args(["bench", "rollout", "--sor-chunk-worlds", "4", "--sor-streams", "3"])
+    args = cli.build_parser().parse_args(["bench", "rollout", "--sor-solver", "256x4"])
     wind = Mission("stage1", plume_cfg=PlumeConfig(grid=(8, 4, 4)), **rollout.mission_kwargs(args)).plume.wind
-    assert (wind.sor_chunk_worlds, wind.sor_streams) == (4, 3)
-    args = cli.build_parser().parse_args(["bench", "rollout"])
-    wind = Mission("stage1", plume_cfg=PlumeConfig(grid=(8, 4, 4)), **rollout.mission_kwargs(args)).plume.wind
-    assert (wind.sor_chunk_worlds, wind.sor_streams) == (0, 1)          # the CPU's defaults
+    assert (wind.sor_block_threads, wind.sor_cluster_blocks) == (256, 1)    # no clusters on the CPU
+    with pytest.raises(SystemExit):
+        cli.build_parser().parse_args(["bench", "rollout", "--sor-solver", "256"])
+    assert "'256' is not BLOCKxCLUSTER, e.g. 512x8" in capsys.readouterr().err
     assert cli.main(["bench", "rollout", "--plume-grid", "16,8", "--workers", ""]) == 2
     assert "--plume-grid [16, 8]: give three cell counts NX,NY,NZ" in capsys.readouterr().err
 

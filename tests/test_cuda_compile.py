@@ -37,15 +37,20 @@ def test_module_compiles_for_sm90(name, tmp_path):
 def test_fluid_step_kernels_compile_and_divide_only_on_warps_untaken_branch(tmp_path):
     """The flat launches of step_kernels and sor_kernels (the paper's 64x32x32 grid) keep only the 2
     integer divisions of Warp's launch_coord branch for coord_mult > 1; a 4-D launch had 8-14. The
-    half-sweep, a thread per vec4 group of 4 cells, spends under 120 PTX instructions per cell; a
-    thread per cell spent 264 (bench/kernel_instructions.py)."""
-    sor = wind_kernels.sor_kernels(64, 32, 32)
-    per_grid = [wind_kernels.step_kernels(64, 32, 32, 1).advect.module, sor.half_sweep.module]
+    SOR's solve, a cluster of blocks per world, finds its groups by shifts, waits at cluster barriers
+    (sm_90) between half-sweeps, and holds its two moves and the half-sweep of a group of 4 cells in
+    under 1 500 PTX instructions (bench/kernel_instructions.py)."""
+    sor = wind_kernels.sor_kernels(64, 32, 32, 1024, 8)
+    per_grid = [wind_kernels.step_kernels(64, 32, 32, 1).advect.module, sor.solve.module]
     entries = {}
     for module in per_grid:
         for path in wp.compile_aot_module(module, arch=90, module_dir=str(tmp_path), use_ptx=True):
-            entries.update(entry_bodies(path.read_text()))
-    assert len(entries) == 8
+            text = path.read_text()
+            entries.update(entry_bodies(text))
+            if "sor_" in path.name:
+                assert ".reqnctapercluster 8" in text or ".explicitcluster" in text, "no cluster in the solve's PTX"
+    assert len(entries) == 7
     assert {name: counts(lines)["integer_divisions"] for name, lines in entries.items()} == dict.fromkeys(entries, 2)
-    (sweep,) = [lines for name, lines in entries.items() if "half_sweep" in name]
-    assert counts(sweep)["instructions"] / sor.cells_per_thread["half_sweep"] < 120
+    (solve,) = [lines for name, lines in entries.items() if "solve" in name]
+    assert sum("barrier.cluster.wait" in line for line in solve) == 3      # after the split, after each colour
+    assert counts(solve)["instructions"] < 1500                              # 1 382 in session 23

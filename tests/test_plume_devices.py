@@ -44,13 +44,16 @@ def test_cuda_graph_replay_equals_eager_steps():
 
 
 @pytest.mark.parametrize("graph", [False, True])
-def test_cuda_sor_by_chunks_of_worlds_equals_all_worlds_at_once(graph):
-    """WindField.sor_chunk_worlds changes the launch order only (the worlds are independent), and so
-    do sor_streams (the chunks on three streams, forked from and joined to the current one, eagerly
-    and captured in a graph)."""
+def test_cuda_sor_solvers_agree_bit_for_bit(graph):
+    """The threads that solve a world's SOR (sor_block_threads x sor_cluster_blocks: one block that
+    waits at __syncthreads, or a cluster of 2 to 8 blocks on several SMs that wait at cluster
+    barriers between half-sweeps, each thread one group or several) change only who updates which
+    cells, so the fields are the same bit for bit, eagerly and replayed from a graph; a missing or
+    leaky barrier would let a half-sweep read cells of the same sweep. test_cpu_and_cuda_agree
+    compares the default with the CPU."""
     fields = []
-    for chunk, streams in ((0, 1), (2, 1), (1, 3), (2, 2)):
-        wind = WindField(CFG, 5, "cuda", sor_chunk_worlds=chunk, sor_streams=streams)
+    for block, cluster in ((1024, 1), (1024, 8), (128, 2), (256, 4), (96, 8)):
+        wind = WindField(CFG, 5, "cuda", sor_block_threads=block, sor_cluster_blocks=cluster)
         wind.reset([1, 2, 3, 4, 5], np.repeat(OBSTACLES, 5, axis=0), [2, 1, 0, 2, 1],
                    direction=[0.3, 1.0, 2.0, 4.0, 5.0])
         wind.step()

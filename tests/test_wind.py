@@ -83,23 +83,28 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
 
 @pytest.mark.parametrize("order", [1, 2], ids=["euler", "rk2"])
 def test_gpu_launch_layout_gives_the_cpu_result(order):
-    """The GPU layout (one cell per thread, one launch per SOR colour), run on the CPU, gives
+    """The GPU layout (one cell per thread, a world's SOR solved by a block of threads that wait for
+    each other between half-sweeps), run on the CPU (the block's threads as fibers), gives
     bit-identical fields to the CPU layout (columns per thread, native advection and projection),
-    with either backtrace of the advection, and so does it with the SOR run one world at a time."""
+    with either backtrace of the advection, and with fewer threads per block than a colour has
+    groups (each thread sweeps several) or as many."""
     fields = []
-    for layout, chunk in (("cpu", 0), ("gpu", 0), ("gpu", 1)):
+    for layout, block in (("cpu", 1024), ("gpu", 1024), ("gpu", 96)):
         wf = WindField(PlumeConfig(grid=GRID, viscosity=5.0, advection_order=order), nworld=2, layout=layout,
-                       sor_chunk_worlds=chunk)
+                       sor_block_threads=block)
         wf.reset([3, 4], np.repeat(SPHERES, 2, axis=0), [2, 2])
         for _ in range(3):
             wf.step()
         fields.append((wf.velocity.numpy(), wf.pressure.numpy()))
     for velocity, pressure in fields[1:]:
         assert np.array_equal(fields[0][0], velocity) and np.array_equal(fields[0][1], pressure)
-    with pytest.raises(ConfigError, match=r"sor_chunk_worlds = -1 is outside the allowed range \[0, inf\]"):
-        WindField(PlumeConfig(grid=GRID), sor_chunk_worlds=-1)
-    with pytest.raises(ConfigError, match=r"sor_streams = 0 is outside the allowed range \[1, 8\]"):
-        WindField(PlumeConfig(grid=GRID), sor_streams=0)
+    with pytest.raises(ConfigError, match=r"sor_block_threads = 2048 is outside the allowed range \[32, 1024\]"):
+        WindField(PlumeConfig(grid=GRID), sor_block_threads=2048)
+    with pytest.raises(ConfigError, match="sor_block_threads = 100 must be a multiple of 32"):
+        WindField(PlumeConfig(grid=GRID), sor_block_threads=100)
+    with pytest.raises(ConfigError, match=r"sor_cluster_blocks = 16 is outside the allowed range \[1, 8\]"):
+        WindField(PlumeConfig(grid=GRID), sor_cluster_blocks=16)
+    assert WindField(PlumeConfig(grid=GRID), layout="gpu").sor_cluster_blocks == 1    # no clusters on the CPU
 
 
 def test_no_mean_flow_into_obstacles():

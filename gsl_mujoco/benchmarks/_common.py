@@ -20,6 +20,21 @@ def int_list(text: str) -> list:
     return values
 
 
+def sor_solver(text: str) -> tuple:
+    """argparse type of the SOR solver options: BLOCKxCLUSTER (e.g. 512x8), threads per block and blocks
+    per cluster of the cluster that solves a plume world (WindField checks the ranges)."""
+    try:
+        block, cluster = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not BLOCKxCLUSTER, e.g. 512x8") from None
+    return block, cluster
+
+
+def sor_solvers(text: str) -> list:
+    """argparse type of a comma list of sor_solver entries (512x8,1024x4); [] for ''."""
+    return [sor_solver(v) for v in str(text).split(",") if v.strip()]
+
+
 def int_list_or_none(text: str) -> list:
     """int_list, or [] for '' (an option that can be skipped)."""
     return int_list(text) if str(text).strip() else []

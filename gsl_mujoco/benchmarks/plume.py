@@ -7,7 +7,7 @@ import json
 import statistics
 import time
 
-from ._common import int_list_or_none
+from ._common import int_list_or_none, sor_solvers
 
 NAME = "plume"
 HELP = "plume world speed: concentration kernel vs numpy, wind step and phases, control step"
@@ -30,12 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--graph-worlds", type=int_list_or_none, default="",
                         help="comma list of nworld for the fluid step replayed as one graph (CUDA graph on a "
                              "GPU): world-steps/s against the card's DRAM bound ('' skips)")
-    parser.add_argument("--sor-chunks", type=int_list_or_none, default="",
-                        help="comma list of WindField.sor_chunk_worlds to time besides 0 (all worlds at once) in "
-                             "each --graph-worlds run: GPU layout, the SOR sweeps of that many worlds at a time")
-    parser.add_argument("--sor-streams", type=int_list_or_none, default="",
-                        help="comma list of WindField.sor_streams to time besides 1 with each --sor-chunks entry "
-                             "(CUDA: the chunks take turns on that many streams)")
+    parser.add_argument("--sor-solvers", type=sor_solvers, default="",
+                        help="comma list of BLOCKxCLUSTER (e.g. 512x8,1024x4) to time each --graph-worlds run with: a "
+                             "world's SOR solved by CLUSTER blocks of BLOCK threads (WindField.sor_block_threads, "
+                             "sor_cluster_blocks; '': the defaults)")
 
 
 def _median_ms(fn, repeats: int, sync) -> float:
@@ -89,16 +87,17 @@ def _open_plume(cfg, nworld: int, device: str, **kw):
     return world
 
 
-def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync, sor_chunk_worlds: int = 0,
-                sor_streams: int = 1) -> dict:
+def _graph_wind(cfg, nworld: int, device: str, repeats: int, sync, solver: tuple | None = None) -> dict:
     """Median ms of `STEPS_PER_REPEAT` fluid steps of `nworld` worlds replayed from one captured graph,
     and of their SOR solves alone (GPU layout), with the bandwidth the solves reached on their
-    SOR_BYTES_PER_CELL (docs/ROOFLINE.md section 13)."""
+    SOR_BYTES_PER_CELL (docs/ROOFLINE.md section 13); solver: WindField's (sor_block_threads,
+    sor_cluster_blocks) (None: the defaults)."""
     import warp as wp
 
-    wind = _open_wind(cfg, nworld, device, sor_chunk_worlds=sor_chunk_worlds, sor_streams=sor_streams)
+    kw = {} if solver is None else {"sor_block_threads": solver[0], "sor_cluster_blocks": solver[1]}
+    wind = _open_wind(cfg, nworld, device, **kw)
     wind.step()                                        # kernels loaded before the capture
-    out = {"worlds": nworld, "sor_chunk_worlds": sor_chunk_worlds, "sor_streams": sor_streams}
+    out = {"worlds": nworld, "sor_block_threads": wind.sor_block_threads, "sor_cluster_blocks": wind.sor_cluster_blocks}
     for key, one_step in (("ms_per_step", wind.step), ("sor_ms_per_step", lambda: wind._sor_solve(cfg.sor_iterations))):
         with wp.ScopedCapture(device=device) as capture:
             for _ in range(STEPS_PER_REPEAT):
@@ -198,9 +197,8 @@ def run(args) -> dict:
     out["wind_worlds"] = WIND_WORLDS
 
     # --- the fluid step as one graph, per batch size (the rollout's path) ---
-    out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync, chunk, streams)
-                         for n in args.graph_worlds for chunk in [0, *args.sor_chunks] if chunk < n
-                         for streams in ([1] if chunk == 0 else sorted({1, *args.sor_streams}))]
+    out["graph_wind"] = [_graph_wind(pcfg, n, device, args.repeats, sync, solver)
+                         for n in args.graph_worlds for solver in (args.sor_solvers or [None])]
 
     # --- CPU: the control step of WIND_WORLDS worlds in one thread vs one share per core, interleaved ---
     if device == "cpu":

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from ._common import int_list, int_list_or_none
+from ._common import int_list, int_list_or_none, sor_solver
 
 NAME = "rollout"
 HELP = "agent steps/s of the batched rollout per nworld and drones_per_plume, block shares, memory"
@@ -43,12 +43,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--overlap-compare", type=int, default=0, metavar="N",
                         help="unprofiled agent steps/s of N plume worlds (each --drones-per-plume) with the overlap "
                              "off and on, alternated twice (0: skip)")
-    parser.add_argument("--sor-chunk-worlds", type=int, default=None, metavar="N",
-                        help="GPU: the plume's SOR sweeps N worlds at a time (WindField.sor_chunk_worlds; 0: all "
-                             "worlds in each launch; default: the Mission's, 16 on a GPU with the overlap, else 0)")
-    parser.add_argument("--sor-streams", type=int, default=None, metavar="N",
-                        help="GPU: the SOR chunks take turns on N streams (WindField.sor_streams; default: the "
-                             "Mission's, 2 on a GPU with the overlap, else 1)")
+    parser.add_argument("--sor-solver", type=sor_solver, default=None, metavar="BLOCKxCLUSTER",
+                        help="GPU: a plume world's SOR solved by CLUSTER blocks of BLOCK threads (Mission.sor_solver; "
+                             "default: wind_kernels' SOR_BLOCK_THREADS x SOR_CLUSTER_BLOCKS)")
     parser.add_argument("--workers", type=int_list_or_none, default="1,2",
                         help="process counts to compare on the vector env, with the largest --nworld plume "
                              "worlds and each --drones-per-plume ('' skips)")
@@ -103,13 +100,13 @@ def release_device_memory(device: str) -> None:
 
 
 def mission_kwargs(args) -> dict:
-    """Mission keywords of the options: the forward model's backend, the plume's overlap and SOR chunk,
-    and the plume's grid if given."""
+    """Mission keywords of the options: the forward model's backend, the plume's overlap and SOR
+    solver, and the plume's grid if given."""
     from gsl_mujoco.config import ConfigError, PlumeConfig
 
     kw = {"autonomy_overrides": {"forward.backend": args.forward_backend},
           "overlap_plume": {"auto": None, "on": True, "off": False}[args.overlap_plume],
-          "sor_chunk_worlds": args.sor_chunk_worlds, "sor_streams": args.sor_streams}
+          "sor_solver": args.sor_solver}
     if args.plume_grid:
         if len(args.plume_grid) != 3:
             raise ConfigError(f"--plume-grid {args.plume_grid}: give three cell counts NX,NY,NZ (e.g. 16,8,8)")
@@ -178,9 +175,7 @@ def overlap_comparison(args, n: int, dpp: int, rounds: int = 2) -> dict:
             rates[name].append(args.steps * m.nworld / (time.perf_counter() - t0))
     return {"plume_worlds": n, "drones_per_plume": dpp, "off_agent_steps_per_s": rates["off"],
             "on_agent_steps_per_s": rates["on"], "speedup": float(np.median(rates["on"]) / np.median(rates["off"])),
-            "phase1_fraction": {name: k / (rounds * args.steps * n * dpp) for name, k in tracking.items()},
-            "sor_chunk_worlds": {name: m.plume.wind.sor_chunk_worlds for name, m in missions.items()},
-            "sor_streams": {name: m.plume.wind.sor_streams for name, m in missions.items()}}
+            "phase1_fraction": {name: k / (rounds * args.steps * n * dpp) for name, k in tracking.items()}}
 
 
 def workers_comparison(args, counts: list, plumes: int, dpp: int) -> list:
@@ -227,7 +222,7 @@ def run(args) -> dict:
     kw = mission_kwargs(args)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
            "forward_backend": args.forward_backend, "overlap_plume": args.overlap_plume,
-           "sor_chunk_worlds": args.sor_chunk_worlds, "sor_streams": args.sor_streams, "runs": [],
+           "sor_solver": mission_kwargs(args)["sor_solver"], "runs": [],
            "plume_grid": list(kw.get("plume_cfg", PlumeConfig()).grid)}
     for dpp in args.drones_per_plume:
         for n in args.nworld:

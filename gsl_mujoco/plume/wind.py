@@ -26,7 +26,6 @@ means of u.
 """
 from __future__ import annotations
 
-import contextlib
 import copy
 import math
 import time
@@ -57,14 +56,14 @@ class WindField:
     (int32 (nworld,)), h (vec3 cell size [m]), nworld, cfg, device. With profile=True, step() fills
     last_timings with ms per phase {"advection" (incl. viscosity), "forcing" (incl. the OU update),
     "projection", "total"}, synchronising the device between phases. layout: the launch layout,
-    "cpu" or "gpu" (default: the device's); the two give the same numbers. sor_chunk_worlds (GPU
-    layout): run all the SOR sweeps of this many worlds before the next ones (0: every launch spans all
-    worlds); the same numbers, see _sor_solve. sor_streams (CUDA, with chunks): the chunks take turns on
-    this many streams, so that one chunk's launches fill the gaps between another's; the same numbers.
+    "cpu" or "gpu" (default: the device's); the two give the same numbers. sor_block_threads and
+    sor_cluster_blocks (GPU layout): a world's SOR is solved by a cluster of that many blocks (1..8;
+    CUDA only, 1 on the CPU) of that many threads (32..1024, a multiple of 32); the same numbers, see
+    _sor_solve.
     """
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
-                 layout: str | None = None, sor_chunk_worlds: int = 0, sor_streams: int = 1):
+                 layout: str | None = None, sor_block_threads: int = K.SOR_BLOCK_THREADS, sor_cluster_blocks: int = K.SOR_CLUSTER_BLOCKS):
         if not isinstance(cfg, PlumeConfig):
             raise ConfigError(f"cfg = {cfg!r} must be a PlumeConfig")
         if isinstance(nworld, bool) or int(nworld) != nworld or nworld < 1:
@@ -74,10 +73,11 @@ class WindField:
         self.device = resolve_device(device)
         self.profile = bool(profile)
         self.last_timings: dict = {}
-        check_int("sor_chunk_worlds", sor_chunk_worlds, 0)
-        self.sor_chunk_worlds = int(sor_chunk_worlds)
-        check_int("sor_streams", sor_streams, 1, 8)
-        self.sor_streams = int(sor_streams)
+        check_int("sor_block_threads", sor_block_threads, 32, 1024)
+        if sor_block_threads % 32:
+            raise ConfigError(f"sor_block_threads = {sor_block_threads} must be a multiple of 32 (a GPU warp)")
+        self.sor_block_threads = int(sor_block_threads)
+        check_int("sor_cluster_blocks", sor_cluster_blocks, 1, 8)
         nx, ny, nz = cfg.grid
         self.shape = (self.nworld, nx, ny, nz)
         dx, dy, dz = cfg.cell_size
@@ -103,8 +103,8 @@ class WindField:
         self._res_cells = wp.zeros(W, dtype=float, device=dev)
         # launch layout. "cpu": a whole column along z per thread (amortises per-thread cost), and the
         # advection, the forcing and the projection of a world in one thread, as native loops
-        # (advection_cpu.py, forcing_cpu.py, projection_cpu.py); "gpu": one cell per thread, one
-        # launch per SOR colour
+        # (advection_cpu.py, forcing_cpu.py, projection_cpu.py); "gpu": one cell per thread, the
+        # SOR solve a cluster of blocks per world
         layout = layout or ("cpu" if self.device == "cpu" else "gpu")
         if layout not in ("cpu", "gpu"):
             raise ConfigError(f"layout = {layout!r} is not one of ['cpu', 'gpu']")
@@ -113,13 +113,13 @@ class WindField:
         self._cpu_layout = layout == "cpu"
         self._per = nz if self._cpu_layout else 1
         self._kernels = K.step_kernels(nx, ny, nz, self._per)       # launched over self._threads() threads
-        self._sor = None if self._cpu_layout else K.sor_kernels(nx, ny, nz)
+        # a cluster of blocks shares a world on a card only: the CPU runs a block's threads as fibers, one block at a time
+        self.sor_cluster_blocks = int(sor_cluster_blocks) if dev != "cpu" else 1
+        self._sor = None if self._cpu_layout else K.sor_kernels(nx, ny, nz, self.sor_block_threads,
+                                                                self.sor_cluster_blocks)
         # the SOR's colour-split scratch: the CPU layout's (projection_cpu) or the GPU's groups of 4 cells (wind_kernels)
         self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
         self._sor_split = (CPU if self._cpu_layout else K).sor_scratch(W, cfg.grid, dev)
-        # the streams besides the current one that SOR chunks take turns on (CUDA only)
-        self._side_streams = ([wp.Stream(dev) for _ in range(self.sor_streams - 1)]
-                              if dev != "cpu" and not self._cpu_layout else [])
         # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
         z = (np.arange(nz) + 0.5) * dz
         k = np.arange(nz)
@@ -184,7 +184,7 @@ class WindField:
             wp.launch(CPU.sor_split_static, dim=self.nworld, inputs=[self._mask, self._inv_diag, *self._sor_split],
                       device=self.device)
         else:
-            wp.launch(self._sor.split_static, dim=self._sor_threads(self.nworld),
+            wp.launch(self._sor.split_static, dim=self._split_threads(),
                       inputs=[self._mask, self._inv_diag, *self._sor_split], device=self.device)
         self.velocity.zero_()
         self.pressure.zero_()
@@ -317,56 +317,26 @@ class WindField:
 
     def _sor_solve(self, iterations: int) -> None:
         """`iterations` red-black SOR sweeps of L p = b (p = self.pressure, b = self._rhs) from the p it
-        holds, in the colour-split layout: one native loop per world on the CPU, on a GPU p and b split,
-        one launch per colour and p merged back. On a GPU the split arrays a sweep reads (13 B per cell,
-        0.85 MB per world at 64x32x32) stay in the card's L2 (50 MB on an H100) for a few dozen worlds only, so with
-        sor_chunk_worlds = n the 2 * iterations launches run for n worlds at a time, from L2 rather than
-        DRAM (docs/ROOFLINE.md section 14); the worlds are independent, so the bits do not change."""
+        holds, in the colour-split layout: one native loop per world on the CPU, on a GPU one launch of
+        sor_kernels' solve, a cluster of blocks per world that splits p and b, sweeps and merges p back.
+        The split arrays a sweep reads (13 B per cell, 0.85 MB per world at 64x32x32) stay in the card's
+        L2 (50 MB on an H100) for a few dozen worlds only, and the card runs as many worlds at once as
+        clusters fit: 16-33 (docs/ROOFLINE.md section 22)."""
         cfg, dev = self.cfg, self.device
         if self._cpu_layout:
             wp.launch(CPU.sor_solve_planes, dim=self.nworld,
                       inputs=[self.pressure, self._rhs, self._mask, *self._sor_split,
                               self._inv_h2, cfg.sor_omega, iterations], device=dev)
             return
-        arrays = (self.pressure, self._rhs, *self._sor_split)
-        chunk = self.sor_chunk_worlds
-        parts = ([arrays] if not chunk or chunk >= self.nworld else        # views only where chunks are asked
-                 [tuple(a[lo:min(lo + chunk, self.nworld)] for a in arrays) for lo in range(0, self.nworld, chunk)])
-        streams = self._chunk_streams(len(parts))
-        for i, (pressure, rhs, split, fluid) in enumerate(parts):
-            threads = self._sor_threads(pressure.shape[0])
-            with streams[i % len(streams)]:
-                wp.launch(self._sor.split_move, dim=threads, inputs=[pressure, rhs, split, 1], device=dev)
-                for _ in range(iterations):
-                    for colour in (0, 1):
-                        wp.launch(self._sor.half_sweep, dim=threads,
-                                  inputs=[split, fluid, self._inv_h2, cfg.sor_omega, colour], device=dev)
-                wp.launch(self._sor.split_move, dim=threads, inputs=[pressure, rhs, split, 0], device=dev)
-        self._join_streams(streams)
+        wp.launch(self._sor.solve, dim=self.nworld * self._sor.threads, block_dim=self._sor.block,
+                  inputs=[self.pressure, self._rhs, *self._sor_split, self._inv_h2, cfg.sor_omega, iterations],
+                  device=dev)
 
-    def _chunk_streams(self, chunks: int) -> list:
-        """Contexts for the SOR chunks to take turns in: the current stream and, with sor_streams > 1 and
-        several chunks, the side streams, each made to wait for the work queued so far (a fork that a
-        graph capture records as edges)."""
-        if chunks < 2 or not self._side_streams:
-            return [contextlib.nullcontext()]
-        main = wp.get_stream(self.device)
-        for side in self._side_streams:
-            side.wait_stream(main)
-        return [contextlib.nullcontext()] + [wp.ScopedStream(side, sync_enter=False) for side in self._side_streams]
-
-    def _join_streams(self, streams: list) -> None:
-        """The current stream waits for the side streams' chunks (the join of _chunk_streams)."""
-        if len(streams) > 1:
-            main = wp.get_stream(self.device)
-            for side in self._side_streams:
-                main.wait_stream(side)
-
-    def _sor_threads(self, nworld: int) -> int:
-        """Threads of a launch of the GPU layout's SOR kernels over nworld worlds: a group of 4 cells of a
-        colour's row each (wind_kernels.sor_kernels)."""
+    def _split_threads(self) -> int:
+        """Threads of the flat launch of sor_kernels' split_static: the 8 cells of both colours of a
+        group each."""
         nx, ny, nz = self.cfg.grid
-        return nworld * nx * ny * K.sor_groups(nz)
+        return self.nworld * nx * ny * K.sor_groups(nz)
 
     def _threads(self) -> int:
         """Threads of a flat launch of the step kernels: nworld nx ny (nz / per)."""

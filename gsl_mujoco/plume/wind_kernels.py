@@ -350,23 +350,95 @@ def sor_scratch(nworld: int, grid: tuple, device: str) -> tuple:
             wp.zeros((nworld, 2 * part), dtype=wp.uint32, device=device))
 
 
-@wp.func
-def fluid_weight(bits: wp.uint32, face: int, inv_h2: float) -> float:
-    """1 / h^2 where face `face` (0-5) of bits is FLUID, else 0: the same value as bit(m, d) * inv_h2."""
-    return wp.where((bits & (wp.uint32(1) << wp.uint32(face))) != wp.uint32(0), inv_h2, 0.0)
+# One colour's update of the 4 cells m = 4 r + t (k = 2 m + s, s = (i + j + colour) & 1) of group r of
+# row (i, j) in the split layout of sor_scratch, as plain C++ (the CPU runs it too): one pointer per
+# world and 32-bit offsets, where Warp's indexing spent a 64-bit multiply and a wrap of negative
+# indices on each of the 9 indices (docs/ROOFLINE.md section 22).
+_SWEEP_GROUP = r"""
+const int P = 6 * part;                                     // floats of one cell t's row of parts
+float* S = split.data + (long)w * 4 * P;
+const int row = (i * ny + j) * nq + r;
+const int own = colour * part + SOR_GUARD_GROUPS + row;
+const int zq = (1 - colour) * part + SOR_GUARD_GROUPS + row; // the other colour's same row
+const int xm = zq - (i > 0 ? ny * nq : 0), xp = zq + (i < nx - 1 ? ny * nq : 0);
+const int ym = zq - (j > 0 ? nq : 0), yp = zq + (j < ny - 1 ? nq : 0);
+const int s = (i + j + colour) & 1;
+const unsigned int bits = fluid.data[(long)w * 2 * part + own];
+const float z_end = S[(3 - 3 * s) * P + zq - 1 + 2 * s];  // the group before's last (s = 0), after's first (s = 1)
+const float hx = inv_h2[0], hy = inv_h2[1], hz = inv_h2[2];
+float d[4], old[4], b[4], x_minus[4], x_plus[4], y_minus[4], y_plus[4], z_row[4];
+for (int t = 0; t < 4; ++t) {
+  const float* St = S + t * P;
+  d[t] = St[4 * part + own]; old[t] = St[own]; b[t] = St[2 * part + own];
+  x_minus[t] = St[xm]; x_plus[t] = St[xp]; y_minus[t] = St[ym]; y_plus[t] = St[yp]; z_row[t] = St[zq];
+}
+#define WEIGHT(F, H) (((cell >> (F)) & 1u) ? (H) : 0.0f)
+for (int t = 0; t < 4; ++t) {
+  const unsigned int cell = bits >> (8 * t);
+  const float z_minus = s == 0 ? (t == 0 ? z_end : z_row[t - 1]) : z_row[t];
+  const float z_plus = s == 0 ? z_row[t] : (t == 3 ? z_end : z_row[t + 1]);
+  if (d[t] > 0.0f) {
+    const float acc = (((((WEIGHT(0, hx) * x_minus[t] + WEIGHT(1, hx) * x_plus[t]) + WEIGHT(2, hy) * y_minus[t])
+                         + WEIGHT(3, hy) * y_plus[t]) + WEIGHT(4, hz) * z_minus) + WEIGHT(5, hz) * z_plus);
+    S[t * P + own] = old[t] + omega * ((acc - b[t]) * d[t] - old[t]);
+  }
+}
+#undef WEIGHT
+""".replace("SOR_GUARD_GROUPS", str(SOR_GUARD))
+
+
+@wp.func_native(_SWEEP_GROUP)
+def sweep_group(split: wp.array3d(dtype=float), fluid: wp.array2d(dtype=wp.uint32), inv_h2: wp.vec3, omega: float,
+                colour: int, w: int, i: int, j: int, r: int, nx: int, ny: int, nq: int, part: int):
+    """One colour of a red-black SOR sweep of L p = b (Young 1971) in the split layout of sor_scratch
+    (arrays contiguous): p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p) for the 4 cells of
+    group r of row (i, j). Their +-x and +-y neighbours are the same group of the other colour's
+    neighbouring rows (clamped; a clamped one has weight 0), their -z and +z neighbours cells m - 1 + s
+    and m + s of the other colour's row: that group and, for the cell at its end, the last cell of the
+    group before (s = 0) or the first of the group after (s = 1). The arithmetic of
+    projection_cpu._SOLVE, so both layouts give the same fields (a weight-0 neighbour read elsewhere
+    can change only the sign of a zero). Reads 1/diag, b, the FLUID bits and the other colour only,
+    ~10 B per cell; all loads come before the first store."""
+    ...
+
+
+@wp.func_native(r"""
+#if defined(__CUDA_ARCH__) && __CUDA_ARCH__ >= 900
+if (clustered) asm volatile("barrier.cluster.arrive.release.aligned;\n\tbarrier.cluster.wait.acquire.aligned;" ::: "memory");
+else __syncthreads();
+#else
+WP_TILE_SYNC();
+#endif
+""")
+def world_sync(clustered: int):
+    """Every thread of a world's blocks waits here and then sees the others' stores: a cluster barrier
+    (release, acquire) for a cluster of blocks on an sm_90 card, else __syncthreads() for one block; on
+    the CPU (wp.config.enable_cpu_blocks, warp_util.init_warp) a block's threads are fibers that take
+    turns here."""
+    ...
+
+
+# The block of threads that solves a world on a GPU (sor_kernels' solve), and the blocks of a cluster
+# that share a world on an sm_90 card (H100, H200): docs/ROOFLINE.md section 22.
+SOR_BLOCK_THREADS = 512
+SOR_CLUSTER_BLOCKS = 8
 
 
 @functools.lru_cache(maxsize=None)
-def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
-    """The GPU layout's SOR kernels for an nx x ny x nz grid, flat launches with the sizes compiled in
-    (launch_cell), one thread per group of 4 cells of a colour's row (sor_scratch): split_static (once
-    per reset) and split_move (twice per solve) move the 8 cells k = 8 r .. 8 r + 7 of both colours,
-    half_sweep updates the 4 cells of one colour. The cells of a group share one index, so a thread
-    computes 6 indices for its 4 cells' 38 loads, where a thread per cell computed 10 for 10
-    (bench/kernel_instructions.py)."""
+def sor_kernels(nx: int, ny: int, nz: int, block: int = SOR_BLOCK_THREADS, cluster: int = 1) -> SimpleNamespace:
+    """The GPU layout's SOR kernels for an nx x ny x nz grid, the sizes compiled in, in the colour-split
+    layout of sor_scratch (groups of 4 cells of a colour's row): split_static (once per reset, a flat
+    launch, a thread per group of 8 cells of both colours) and solve, a whole solve of each world by a
+    cluster of `cluster` blocks of `block` threads, which sweep the world's groups in turn and wait for
+    each other after each half-sweep (world_sync). A launch per half-sweep cost ~4 us of ramp-up and
+    tail each in a CUDA graph, and kept ~52 launches in a row waiting on each other; a block per world
+    was bound by its one SM's instruction rate (docs/ROOFLINE.md section 22). The card runs as many
+    worlds at once as clusters fit, 16 of 8 blocks of 1 024 threads on an H100, whose 13.6 MB of split
+    arrays the L2 holds."""
     nq = sor_groups(nz)
     part = sor_part(nx, ny, nz)
-    module = f"{__name__}.sor_{nx}x{ny}x{nz}"
+    rows = nx * ny * nq                          # groups of a colour (of 8 cells of both colours for the moves)
+    module = f"{__name__}.sor_{nx}x{ny}x{nz}_{block}x{cluster}"
 
     @wp.func
     def group(colour: int, i: int, j: int, r: int) -> int:
@@ -390,12 +462,14 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
                     bits = bits | (wp.uint32(mask[w, i, j, k] & 63) << wp.uint32(8 * t))
             fluid[w, q] = bits
 
-    @wp.kernel(module=module)
-    def split_move(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array3d(dtype=float),
-                   inward: int):
-        """At the start of a solve (inward = 1) p and b into the split layout; at its end (inward = 0)
-        p back from it (b unused)."""
-        w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
+    @wp.func
+    def move(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array3d(dtype=float),
+             inward: int, w: int, g: int):
+        """The 8 cells k = 8 r .. 8 r + 7 of row (i, j), g = (i ny + j) nq + r: at the start of a solve
+        (inward = 1) p and b into the split layout; at its end (inward = 0) p back from it."""
+        r = g % nq
+        i = g // (ny * nq)
+        j = (g // nq) % ny
         for colour in range(2):
             s = (i + j + colour) & 1
             q = group(colour, i, j, r)
@@ -408,62 +482,33 @@ def sor_kernels(nx: int, ny: int, nz: int) -> SimpleNamespace:
                     else:
                         p[w, i, j, k] = split[w, t, q]
 
-    @wp.kernel(module=module)
-    def half_sweep(split: wp.array3d(dtype=float), fluid: wp.array2d(dtype=wp.uint32), inv_h2: wp.vec3,
-                   omega: float, colour: int):
-        """One colour of a red-black SOR sweep of L p = b (Young 1971) in the split layout:
-        p <- p + omega ((sum_FLUID p_nb / h^2 - b) / diag - p) for the 4 cells m = 4 r + t of group r,
-        k = 2 m + s, s = (i + j + colour) & 1. Their +-x and +-y neighbours are the same group of the
-        other colour's neighbouring rows (indices clamped; a clamped one has weight 0), their -z and +z
-        neighbours cells m - 1 + s and m + s of the other colour's row: that group and, for the cell
-        at its end, the last cell of the group before (s = 0) or the first of the group after (s = 1).
-        The arithmetic of projection_cpu._SOLVE, so both layouts give the same fields (a weight-0
-        neighbour read elsewhere can change only the sign of a zero). Reads 1/diag, b, the FLUID bits
-        and the other colour only, ~10 B per cell; all loads come before the first store."""
-        w, i, j, r = launch_cell(wp.tid(), nx, ny, nq)
-        own = group(colour, i, j, r)
-        other = 1 - colour
-        s = (i + j + colour) & 1
-        xm = group(other, wp.max(i - 1, 0), j, r)
-        xp = group(other, wp.min(i + 1, nx - 1), j, r)
-        ym = group(other, i, wp.max(j - 1, 0), r)
-        yp = group(other, i, wp.min(j + 1, ny - 1), r)
-        zq = group(other, i, j, r)
-        bits = fluid[w, own]
-        z_end = split[w, 3 - 3 * s, zq - 1 + 2 * s]      # the group before's last (s = 0), after's first (s = 1)
-        d, old, b = wp.vec4(), wp.vec4(), wp.vec4()
-        x_minus, x_plus, y_minus, y_plus, z_row = wp.vec4(), wp.vec4(), wp.vec4(), wp.vec4(), wp.vec4()
-        for t in range(4):
-            d[t] = split[w, t, 4 * part + own]
-            old[t] = split[w, t, own]
-            b[t] = split[w, t, 2 * part + own]
-            x_minus[t] = split[w, t, xm]
-            x_plus[t] = split[w, t, xp]
-            y_minus[t] = split[w, t, ym]
-            y_plus[t] = split[w, t, yp]
-            z_row[t] = split[w, t, zq]
-        for t in range(4):
-            cell = bits >> wp.uint32(8 * t)
-            if s == 0:
-                z_plus = z_row[t]
-                if t == 0:
-                    z_minus = z_end
-                else:
-                    z_minus = z_row[t - 1]
-            else:
-                z_minus = z_row[t]
-                if t == 3:
-                    z_plus = z_end
-                else:
-                    z_plus = z_row[t + 1]
-            if d[t] > 0.0:
-                acc = (((((fluid_weight(cell, 0, inv_h2[0]) * x_minus[t] + fluid_weight(cell, 1, inv_h2[0]) * x_plus[t])
-                          + fluid_weight(cell, 2, inv_h2[1]) * y_minus[t]) + fluid_weight(cell, 3, inv_h2[1]) * y_plus[t])
-                        + fluid_weight(cell, 4, inv_h2[2]) * z_minus) + fluid_weight(cell, 5, inv_h2[2]) * z_plus)
-                split[w, t, own] = old[t] + omega * ((acc - b[t]) * d[t] - old[t])
+    threads = block * cluster                    # a world's threads
+    clustered = int(cluster > 1)
 
-    return SimpleNamespace(split_static=split_static, split_move=split_move, half_sweep=half_sweep,
-                           cells_per_thread={"split_static": 8, "split_move": 8, "half_sweep": 4})
+    @wp.kernel(module=module, launch_bounds=block, cluster_dim=cluster)
+    def solve(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array3d(dtype=float),
+              fluid: wp.array2d(dtype=wp.uint32), inv_h2: wp.vec3, omega: float, iterations: int):
+        """`iterations` red-black SOR sweeps of every world's L p = b from the p it holds (Young 1971),
+        launched over nworld x block x cluster threads with block_dim = block: cluster w solves world w.
+        Its threads move p and b into the split layout, take the groups of each colour in turn (g =
+        lane, lane + threads, ...; sweep_group), wait for each other after each half-sweep, then move p
+        back."""
+        t = wp.tid()
+        w = t // threads
+        lane = t % threads
+        for g in range(lane, rows, threads):
+            move(p, b, split, 1, w, g)
+        world_sync(clustered)
+        for _ in range(iterations):
+            for colour in range(2):
+                for g in range(lane, rows, threads):
+                    sweep_group(split, fluid, inv_h2, omega, colour, w, g // (ny * nq), (g // nq) % ny, g % nq,
+                                nx, ny, nq, part)
+                world_sync(clustered)
+        for g in range(lane, rows, threads):
+            move(p, b, split, 0, w, g)
+
+    return SimpleNamespace(split_static=split_static, solve=solve, threads=threads, block=block, cluster=cluster)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -23,6 +23,7 @@ from ..warp_util import resolve_device
 from .grid import sample_vec3
 from .puffs import PointBuffer, PuffSet, derive_seeds, push_out
 from .wind import WindField
+from .wind_kernels import SOR_BLOCK_THREADS, SOR_CLUSTER_BLOCKS
 
 # The source drifts horizontally only (ours: sources sit on or near the ground, z in [0, 12] m, where
 # a vertical OU walk would mostly be reflected at the ground; the paper gives no axis).
@@ -120,15 +121,18 @@ class SourceDrift:
 
 
 class PlumeWorld:
-    """WindField + PuffSet + source (OU drift when cfg.source_drift) + clock, for nworld worlds."""
+    """WindField + PuffSet + source (OU drift when cfg.source_drift) + clock, for nworld worlds.
+    sor_solver: (threads per block, blocks per cluster) that solve a world's SOR on a card (WindField's
+    sor_block_threads, sor_cluster_blocks; None: wind_kernels' defaults); the same numbers."""
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
-                 graph: bool = True, threads: int | None = None, sor_chunk_worlds: int = 0, sor_streams: int = 1):
+                 graph: bool = True, threads: int | None = None, sor_solver: tuple | None = None):
         self.cfg = cfg
         self.nworld = int(nworld)
         self.device = resolve_device(device)
-        self.wind = WindField(cfg, self.nworld, self.device, profile=profile, sor_chunk_worlds=sor_chunk_worlds,
-                              sor_streams=sor_streams)
+        block, cluster = sor_solver or (SOR_BLOCK_THREADS, SOR_CLUSTER_BLOCKS)
+        self.wind = WindField(cfg, self.nworld, self.device, profile=profile, sor_block_threads=block,
+                              sor_cluster_blocks=cluster)
         self.puffs = PuffSet(cfg, self.nworld, self.device)
         self.drift = SourceDrift(cfg, self.nworld, self.device)
         self._buffers = PointBuffer(self.nworld, self.device)
