@@ -1,7 +1,7 @@
 """The CPU layout of the forcing (wind.py step 3) as a native C++ loop, one per world (Warp's
-func_native): u <- keep[k] (u + relax (shear[k] m - u)), 0 in obstacles. The same float32
-operations in the same order as wind_kernels.step_kernels' force, so the field is bit-identical to
-the GPU path's (tests/test_wind.py).
+func_native): u <- keep[k] (u + relax (shear[k] m - u)), 0 in obstacles. The cell is
+native_cells.FORCE_CELL, which the GPU layout's force kernel runs a cell per thread, so the field is
+bit-identical to the GPU path's (tests/test_wind.py).
 
 Why native: as for projection_cpu.py, Warp's CPU code reads arrays through run-time strides; here
 the loop over each z-column is contiguous and vectorises. Measured on this project's 2-core CPU at
@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import warp as wp
 
+from .native_cells import FORCE_CELL
+
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
-_FORCE = r"""
+_FORCE = FORCE_CELL + r"""
 const int nx = u.shape[1], ny = u.shape[2], nz = u.shape[3];
 const long columns = (long)nx * ny, world = columns * nz;
 const float* U = (const float*)u.data + 3 * w * world;
@@ -26,15 +28,10 @@ for (long col = 0; col < columns; ++col) {
   const long c0 = col * nz;
   // out may alias u: each cell is read before it is written, and by no other iteration
 #pragma clang loop vectorize(assume_safety)
-  for (int k = 0; k < nz; ++k) {
-    const long c = c0 + k;
-    const bool fluid = S[c] == 0;
-    const float v0 = U[3 * c], v1 = U[3 * c + 1], v2 = U[3 * c + 2];
-    O[3 * c] = fluid ? kp[k] * (v0 + relax * (sh[k] * m0 - v0)) : 0.0f;
-    O[3 * c + 1] = fluid ? kp[k] * (v1 + relax * (sh[k] * m1 - v1)) : 0.0f;
-    O[3 * c + 2] = fluid ? kp[k] * (v2 + relax * (sh[k] * m2 - v2)) : 0.0f;
-  }
+  for (int k = 0; k < nz; ++k)
+    FORCE_CELL(c0 + k, k)
 }
+#undef FORCE_CELL
 """
 
 

@@ -1,8 +1,9 @@
 """The CPU layout of the Helmholtz-Hodge projection (wind.py step 4) as native C++ loops, one per
-world (Warp's func_native): b = D u, the red-black SOR on L p = b, and u <- u - A G p. They make the
-updates of wind_kernels.step_kernels' divergence and subtract_gradient and of sor_kernels' half_sweep,
-in the same order and with the same float32 arithmetic, so the fields are bit-identical to the GPU
-path's (tests/test_wind.py).
+world (Warp's func_native): b = D u, the red-black SOR on L p = b, and u <- u - A G p. The divergence
+and the gradient correction run native_cells' DIV_CELL and GRAD_CELL, which the GPU layout's kernels
+run a cell per thread, and the SOR makes the updates of wind_kernels.sweep_group in the same order
+and with the same float32 arithmetic, so the fields are bit-identical to the GPU path's
+(tests/test_wind.py).
 
 Why native: Warp's CPU code indexes arrays through run-time strides, which keeps the compiler from
 vectorising. Here the divergence and the gradient correction run over whole x-planes as flat,
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from .native_cells import BIT, DIV_CELL, GRAD_CELL
 from .wind_kernels import split_part
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
@@ -35,8 +37,7 @@ wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 _GRID = r"""
 const int nx = mask.shape[1], ny = mask.shape[2], nz = mask.shape[3];
 const long row = nz, plane = (long)ny * nz, world = (long)nx * plane;
-#define BIT(M, D) ((float)(((M) >> (D)) & 1))
-"""
+""" + BIT
 
 def _every_cell(cell: str) -> str:
     """A loop over every cell of world w, plane by plane, calling the macro cell(C, XM, XP, YM, YP,
@@ -58,22 +59,12 @@ for (int i = 0; i < nx; ++i) {
 """.replace("CELL", cell)
 
 
-# b = D u (wind_kernels.divergence_at): per axis the FLUID face means and the OPEN faces' own values.
-_DIVERGENCE = _GRID + r"""
+# b = D u (native_cells.DIV_CELL).
+_DIVERGENCE = _GRID + DIV_CELL + r"""
 const float hx = inv_h[0], hy = inv_h[1], hz = inv_h[2];
 const float* U = (const float*)u.data + 3 * w * world;
 const int* M = mask.data + w * world;
 float* D = div.data + w * world;
-#define DIV_CELL(C, XM, XP, YM, YP, ZM, ZP) { \
-  const int m = M[C]; const float* uc = U + 3 * (C); \
-  const float fpx = BIT(m, 1) * (0.5f * (uc[0] + U[3 * (XP)])) + BIT(m, 9) * uc[0]; \
-  const float fpy = BIT(m, 3) * (0.5f * (uc[1] + U[3 * (YP) + 1])) + BIT(m, 11) * uc[1]; \
-  const float fpz = BIT(m, 5) * (0.5f * (uc[2] + U[3 * (ZP) + 2])) + BIT(m, 13) * uc[2]; \
-  const float fmx = BIT(m, 0) * (0.5f * (uc[0] + U[3 * (XM)])) + BIT(m, 8) * uc[0]; \
-  const float fmy = BIT(m, 2) * (0.5f * (uc[1] + U[3 * (YM) + 1])) + BIT(m, 10) * uc[1]; \
-  const float fmz = BIT(m, 4) * (0.5f * (uc[2] + U[3 * (ZM) + 2])) + BIT(m, 12) * uc[2]; \
-  const float d = ((0.0f + (fpx - fmx) * hx) + (fpy - fmy) * hy) + (fpz - fmz) * hz; \
-  D[C] = m == 0 ? 0.0f : d; }
 """ + _every_cell("DIV_CELL")
 
 # The colour-split layout of the SOR: colour c of row (i, j) holds the cells k = 2 m + s, m < nh,
@@ -162,22 +153,12 @@ EACH_SPLIT(OUT_COPY)
 """
 
 
-# u <- u - A G p (wind_kernels.cell_grad): per axis the mean of the two face gradients.
-_GRADIENT = _GRID + r"""
+# u <- u - A G p (native_cells.GRAD_CELL).
+_GRADIENT = _GRID + GRAD_CELL + r"""
 const float hx = inv_h[0], hy = inv_h[1], hz = inv_h[2];
 float* U = (float*)u.data + 3 * w * world;
 const float* P = p.data + w * world;
 const int* M = mask.data + w * world;
-#define GRAD_CELL(C, XM, XP, YM, YP, ZM, ZP) { \
-  const int m = M[C]; const float pc = P[C]; float* uc = U + 3 * (C); \
-  const float sx = (BIT(m, 0) - BIT(m, 1)) + 2.0f * (BIT(m, 8) - BIT(m, 9)); \
-  const float sy = (BIT(m, 2) - BIT(m, 3)) + 2.0f * (BIT(m, 10) - BIT(m, 11)); \
-  const float sz = (BIT(m, 4) - BIT(m, 5)) + 2.0f * (BIT(m, 12) - BIT(m, 13)); \
-  const float gx = (BIT(m, 1) * P[XP] - BIT(m, 0) * P[XM]) + sx * pc; \
-  const float gy = (BIT(m, 3) * P[YP] - BIT(m, 2) * P[YM]) + sy * pc; \
-  const float gz = (BIT(m, 5) * P[ZP] - BIT(m, 4) * P[ZM]) + sz * pc; \
-  const float ux = uc[0] - 0.5f * (hx * gx), uy = uc[1] - 0.5f * (hy * gy), uz = uc[2] - 0.5f * (hz * gz); \
-  if (m != 0) { uc[0] = ux; uc[1] = uy; uc[2] = uz; } }
 """ + _every_cell("GRAD_CELL")
 
 

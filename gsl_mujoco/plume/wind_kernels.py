@@ -37,7 +37,8 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from .grid import inside_obstacle, sample_vec3
+from .grid import inside_obstacle
+from .native_cells import advect_cell, divergence_cell, force_cell, subtract_gradient_cell
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
@@ -88,29 +89,6 @@ def p_minus(p: wp.array4d(dtype=float), w: int, i: int, j: int, k: int) -> wp.ve
 def p_plus(p: wp.array4d(dtype=float), w: int, i: int, j: int, k: int) -> wp.vec3:
     return wp.vec3(p[w, wp.min(i + 1, p.shape[1] - 1), j, k], p[w, i, wp.min(j + 1, p.shape[2] - 1), k],
                    p[w, i, j, wp.min(k + 1, p.shape[3] - 1)])
-
-
-@wp.func
-def u_minus(u: wp.array4d(dtype=wp.vec3), w: int, i: int, j: int, k: int) -> wp.vec3:
-    """Normal velocity component of the - neighbour per axis (u of -x, v of -y, w of -z)."""
-    return wp.vec3(u[w, wp.max(i - 1, 0), j, k][0], u[w, i, wp.max(j - 1, 0), k][1],
-                   u[w, i, j, wp.max(k - 1, 0)][2])
-
-
-@wp.func
-def u_plus(u: wp.array4d(dtype=wp.vec3), w: int, i: int, j: int, k: int) -> wp.vec3:
-    return wp.vec3(u[w, wp.min(i + 1, u.shape[1] - 1), j, k][0], u[w, i, wp.min(j + 1, u.shape[2] - 1), k][1],
-                   u[w, i, j, wp.min(k + 1, u.shape[3] - 1)][2])
-
-
-@wp.func
-def divergence_at(u: wp.array4d(dtype=wp.vec3), m: int, w: int, i: int, j: int, k: int,
-                  inv_h: wp.vec3) -> float:
-    """D u of one cell: sum over axes of (face velocity + - face velocity -) / h."""
-    uc = u[w, i, j, k]
-    fp = wp.cw_mul(fluid_plus(m), 0.5 * (uc + u_plus(u, w, i, j, k))) + wp.cw_mul(open_plus(m), uc)
-    fm = wp.cw_mul(fluid_minus(m), 0.5 * (uc + u_minus(u, w, i, j, k))) + wp.cw_mul(open_minus(m), uc)
-    return wp.dot(fp - fm, inv_h)
 
 
 @wp.func
@@ -210,18 +188,10 @@ def step_kernels(nx: int, ny: int, nz: int, per: int) -> SimpleNamespace:
                rk2: int, out: wp.array4d(dtype=wp.vec3)):
         """Semi-Lagrangian advection of Eq. (momentum): out(x) = u(x - dt u*) with the backtrace
         velocity u* = u(x) (Euler, rk2 = 0) or u(x - dt/2 u(x)) (RK2, rk2 = 1); trilinear sampling
-        clamped to the grid; 0 in obstacles."""
+        clamped to the grid; 0 in obstacles (native_cells.ADVECT_CELL)."""
         w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
         for n in range(per):
-            k = c * per + n
-            v = wp.vec3(0.0)
-            if solid[w, i, j, k] == 0:
-                x = cell_centre(i, j, k, h)
-                back = u[w, i, j, k]
-                if rk2 != 0:
-                    back = sample_vec3(u, w, x - (0.5 * dt) * back, h)
-                v = sample_vec3(u, w, x - dt * back, h)
-            out[w, i, j, k] = v
+            advect_cell(u, solid, h, dt, rk2, out, w, i, j, c * per + n, nx, ny, nz)
 
     @wp.kernel(module=module)
     def diffuse_jacobi(u0: wp.array4d(dtype=wp.vec3), u: wp.array4d(dtype=wp.vec3),
@@ -259,37 +229,29 @@ def step_kernels(nx: int, ny: int, nz: int, per: int) -> SimpleNamespace:
         """External forcing f of Eq. (momentum), ground drag and obstacle zeroing, fused:
         u <- keep[k] (u + relax (U(z) - u)), U(z) = shear[k] m with shear[k] = (z_k / z_ref)^alpha_s
         (power-law profile times the OU mean vector m), relax = 1 - exp(-dt / T_f), keep[k] the drag
-        factor 1 - c (1 - k / n) of the lowest n levels (1 above); u = 0 inside obstacles. out may alias u."""
+        factor 1 - c (1 - k / n) of the lowest n levels (1 above); u = 0 inside obstacles. out may alias u
+        (native_cells.FORCE_CELL)."""
         w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
-        m = mean[w]
         for n in range(per):
-            k = c * per + n
-            v = wp.vec3(0.0)
-            if solid[w, i, j, k] == 0:
-                v = u[w, i, j, k]
-                v = keep[k] * (v + relax * (shear[k] * m - v))
-            out[w, i, j, k] = v
+            force_cell(u, mean, solid, shear, keep, relax, out, w, i, j, c * per + n, nx, ny, nz)
 
     @wp.kernel(module=module)
     def divergence(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3,
                    div: wp.array4d(dtype=float)):
-        """b = D u of every cell (0 where the mask is 0), the right-hand side of L p = b."""
+        """b = D u of every cell (0 where the mask is 0), the right-hand side of L p = b
+        (native_cells.DIV_CELL)."""
         w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
         for n in range(per):
-            k = c * per + n
-            m = mask[w, i, j, k]
-            div[w, i, j, k] = wp.where(m == 0, 0.0, divergence_at(u, m, w, i, j, k, inv_h))
+            divergence_cell(u, mask, inv_h, div, w, i, j, c * per + n, nx, ny, nz)
 
     @wp.kernel(module=module)
     def subtract_gradient(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float),
                           mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3):
-        """Helmholtz-Hodge correction u <- u - A G p (cells with mask 0 are left as they are)."""
+        """Helmholtz-Hodge correction u <- u - A G p (cells with mask 0 are left as they are;
+        native_cells.GRAD_CELL)."""
         w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
         for n in range(per):
-            k = c * per + n
-            m = mask[w, i, j, k]
-            if m != 0:
-                u[w, i, j, k] = u[w, i, j, k] - cell_grad(p, m, w, i, j, k, inv_h)
+            subtract_gradient_cell(u, p, mask, inv_h, w, i, j, c * per + n, nx, ny, nz)
 
     return SimpleNamespace(advect=advect, diffuse_jacobi=diffuse_jacobi, force=force, divergence=divergence,
                            subtract_gradient=subtract_gradient)
