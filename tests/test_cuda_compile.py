@@ -49,7 +49,7 @@ def test_fluid_step_kernels_compile_and_divide_only_on_warps_untaken_branch(tmp_
             entries.update(entry_bodies(text))
             if "sor_" in path.name:
                 assert ".reqnctapercluster 8" in text or ".explicitcluster" in text, "no cluster in the solve's PTX"
-    assert len(entries) == 7
+    assert len(entries) == 8
     assert {name: counts(lines)["integer_divisions"] for name, lines in entries.items()} == dict.fromkeys(entries, 2)
     (solve,) = [lines for name, lines in entries.items() if "solve" in name]
     assert sum("barrier.cluster.wait" in line for line in solve) == 3      # after the split, after each colour

@@ -81,21 +81,24 @@ def test_serial_cpu_solver_equals_red_black_sweeps():
         WindField(PlumeConfig(grid=GRID), layout="cpu-ish")
 
 
+@pytest.mark.parametrize("viscosity", [0.0, 5.0], ids=["inviscid", "viscous"])
 @pytest.mark.parametrize("order", [1, 2], ids=["euler", "rk2"])
-def test_gpu_launch_layout_gives_the_cpu_result(order):
+def test_gpu_launch_layout_gives_the_cpu_result(order, viscosity):
     """The GPU layout (one cell per thread, a world's SOR solved by a block of threads that wait for
-    each other between half-sweeps), run on the CPU (the block's threads as fibers), gives
-    bit-identical fields to the CPU layout (columns per thread, native advection and projection),
-    with either backtrace of the advection, and with fewer threads per block than a colour has
-    groups (each thread sweeps several) or as many."""
+    each other between half-sweeps; without viscosity the advection and the forcing in one pass),
+    run on the CPU (the block's threads as fibers), gives bit-identical fields to the CPU layout
+    (columns per thread, native advection and projection), with either backtrace of the advection,
+    with and without viscosity, and with fewer threads per block than a colour has groups (each
+    thread sweeps several) or as many."""
     fields = []
     for layout, block in (("cpu", 1024), ("gpu", 1024), ("gpu", 96)):
-        wf = WindField(PlumeConfig(grid=GRID, viscosity=5.0, advection_order=order), nworld=2, layout=layout,
+        wf = WindField(PlumeConfig(grid=GRID, viscosity=viscosity, advection_order=order), nworld=2, layout=layout,
                        sor_block_threads=block)
         wf.reset([3, 4], np.repeat(SPHERES, 2, axis=0), [2, 2])
         for _ in range(3):
             wf.step()
         fields.append((wf.velocity.numpy(), wf.pressure.numpy()))
+    assert np.abs(fields[0][0]).max() > 0.5                          # a wind that moves
     for velocity, pressure in fields[1:]:
         assert np.array_equal(fields[0][0], velocity) and np.array_equal(fields[0][1], pressure)
     with pytest.raises(ConfigError, match=r"sor_block_threads = 2048 is outside the allowed range \[32, 1024\]"):

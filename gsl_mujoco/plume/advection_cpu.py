@@ -36,6 +36,7 @@ for (int i = 0; i < nx; ++i)
       ADVECT_CELL(col + k, i, j, k)
   }
 #undef ADVECT_CELL
+#undef ADVECTED
 #undef SAMPLE
 """
 

@@ -32,6 +32,7 @@ for (long col = 0; col < columns; ++col) {
     FORCE_CELL(c0 + k, k)
 }
 #undef FORCE_CELL
+#undef STORE_FORCED
 """
 
 

@@ -35,11 +35,11 @@ DIV_CELL = r"""
   D[C] = m == 0 ? 0.0f : d; }
 """
 
-# u <- u - A G p (wind_kernels.cell_grad): per axis the mean of the two face gradients. Reads P (p),
-# M, hx, hy, hz (1/h); updates U in place (cells with mask 0 keep u).
+# v = u - A G p (wind_kernels.cell_grad): per axis the mean of the two face gradients. Reads U (u),
+# P (p), M, hx, hy, hz (1/h); writes V (v = u where the mask is 0), which may be U.
 GRAD_CELL = r"""
 #define GRAD_CELL(C, XM, XP, YM, YP, ZM, ZP) { \
-  const int m = M[C]; const float pc = P[C]; float* uc = U + 3 * (C); \
+  const int m = M[C]; const float pc = P[C]; const float* uc = U + 3 * (C); float* vc = V + 3 * (C); \
   const float sx = (BIT(m, 0) - BIT(m, 1)) + 2.0f * (BIT(m, 8) - BIT(m, 9)); \
   const float sy = (BIT(m, 2) - BIT(m, 3)) + 2.0f * (BIT(m, 10) - BIT(m, 11)); \
   const float sz = (BIT(m, 4) - BIT(m, 5)) + 2.0f * (BIT(m, 12) - BIT(m, 13)); \
@@ -47,7 +47,7 @@ GRAD_CELL = r"""
   const float gy = (BIT(m, 3) * P[YP] - BIT(m, 2) * P[YM]) + sy * pc; \
   const float gz = (BIT(m, 5) * P[ZP] - BIT(m, 4) * P[ZM]) + sz * pc; \
   const float ux = uc[0] - 0.5f * (hx * gx), uy = uc[1] - 0.5f * (hy * gy), uz = uc[2] - 0.5f * (hz * gz); \
-  if (m != 0) { uc[0] = ux; uc[1] = uy; uc[2] = uz; } }
+  vc[0] = m != 0 ? ux : uc[0]; vc[1] = m != 0 ? uy : uc[1]; vc[2] = m != 0 ? uz : uc[2]; }
 """
 
 # Semi-Lagrangian advection of the cell C at (i, j, k) (wind_kernels' advect with grid.sample_vec3):
@@ -75,26 +75,29 @@ ADVECT_CELL = r"""
     const float e1 = c01 * (1.0f - fy) + c11 * fy; \
     v_[a] = e0 * (1.0f - fz) + e1 * fz; } \
   V0 = v_[0]; V1 = v_[1]; V2 = v_[2]; }
-#define ADVECT_CELL(C, I, J, K) { \
+#define ADVECTED(C, I, J, K) \
   const float x = ((float)(I) + 0.5f) * hx, y = ((float)(J) + 0.5f) * hy, z = ((float)(K) + 0.5f) * hz; \
   float b0 = U[3 * (C)], b1 = U[3 * (C) + 1], b2 = U[3 * (C) + 2]; \
   if (rk2 != 0) { const float half = 0.5f * dt; SAMPLE(x - half * b0, y - half * b1, z - half * b2, b0, b1, b2) } \
   float v0, v1, v2; \
   SAMPLE(x - dt * b0, y - dt * b1, z - dt * b2, v0, v1, v2) \
-  const bool fluid = S[C] == 0; \
+  const bool fluid = S[C] == 0;
+#define ADVECT_CELL(C, I, J, K) { ADVECTED(C, I, J, K) \
   O[3 * (C)] = fluid ? v0 : 0.0f; O[3 * (C) + 1] = fluid ? v1 : 0.0f; O[3 * (C) + 2] = fluid ? v2 : 0.0f; }
 """
 
 # The forcing of the cell C at level K (wind_kernels' force): u <- keep[k] (u + relax (shear[k] m - u)),
 # 0 in obstacles. Reads U, S, sh (shear), kp (keep), m0, m1, m2 (the OU mean), relax; writes O (which
-# may alias U: the cell is read before it is written).
+# may alias U: the cell is read before it is written). STORE_FORCED stores the forced (v0, v1, v2).
 FORCE_CELL = r"""
+#define STORE_FORCED(C, K) \
+  O[3 * (C)] = fluid ? kp[K] * (v0 + relax * (sh[K] * m0 - v0)) : 0.0f; \
+  O[3 * (C) + 1] = fluid ? kp[K] * (v1 + relax * (sh[K] * m1 - v1)) : 0.0f; \
+  O[3 * (C) + 2] = fluid ? kp[K] * (v2 + relax * (sh[K] * m2 - v2)) : 0.0f;
 #define FORCE_CELL(C, K) { \
   const bool fluid = S[C] == 0; \
   const float v0 = U[3 * (C)], v1 = U[3 * (C) + 1], v2 = U[3 * (C) + 2]; \
-  O[3 * (C)] = fluid ? kp[K] * (v0 + relax * (sh[K] * m0 - v0)) : 0.0f; \
-  O[3 * (C) + 1] = fluid ? kp[K] * (v1 + relax * (sh[K] * m1 - v1)) : 0.0f; \
-  O[3 * (C) + 2] = fluid ? kp[K] * (v2 + relax * (sh[K] * m2 - v2)) : 0.0f; }
+  STORE_FORCED(C, K) }
 """
 
 # A GPU thread's cell: its flat index C in world w and those of its six neighbours (clamped).
@@ -125,16 +128,18 @@ def divergence_cell(u: wp.array4d(dtype=wp.vec3), mask: wp.array4d(dtype=wp.int3
 
 @wp.func_native(_CELL_AT + BIT + GRAD_CELL + r"""
 const float hx = inv_h[0], hy = inv_h[1], hz = inv_h[2];
-float* U = (float*)u.data + 3 * w * world;
+const float* U = (const float*)u.data + 3 * w * world;
 const float* P = p.data + w * world;
 const int* M = mask.data + w * world;
+float* V = (float*)out.data + 3 * w * world;
 GRAD_CELL(C, XM, XP, YM, YP, ZM, ZP)
 #undef GRAD_CELL
 #undef BIT
 """)
 def subtract_gradient_cell(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float), mask: wp.array4d(dtype=wp.int32),
-                           inv_h: wp.vec3, w: int, i: int, j: int, k: int, nx: int, ny: int, nz: int):
-    """u <- u - A G p at cell (i, j, k) of world w (GRAD_CELL); arrays contiguous."""
+                           inv_h: wp.vec3, out: wp.array4d(dtype=wp.vec3), w: int, i: int, j: int, k: int, nx: int,
+                           ny: int, nz: int):
+    """out = u - A G p at cell (i, j, k) of world w (GRAD_CELL); out may be u; arrays contiguous."""
     ...
 
 
@@ -145,6 +150,7 @@ const int* S = solid.data + w * world;
 float* O = (float*)out.data + 3 * w * world;
 ADVECT_CELL(C, i, j, k)
 #undef ADVECT_CELL
+#undef ADVECTED
 #undef SAMPLE
 """)
 def advect_cell(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32), h: wp.vec3, dt: float, rk2: int,
@@ -162,9 +168,35 @@ const float* sh = shear.data;
 const float* kp = keep.data;
 FORCE_CELL(C, k)
 #undef FORCE_CELL
+#undef STORE_FORCED
 """)
 def force_cell(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32),
                shear: wp.array(dtype=float), keep: wp.array(dtype=float), relax: float, out: wp.array4d(dtype=wp.vec3),
                w: int, i: int, j: int, k: int, nx: int, ny: int, nz: int):
     """The forced velocity of cell (i, j, k) of world w into out, which may alias u (FORCE_CELL)."""
+    ...
+
+
+@wp.func_native(_CELL_AT + ADVECT_CELL + FORCE_CELL + r"""
+const float hx = h[0], hy = h[1], hz = h[2];
+const float* U = (const float*)u.data + 3 * w * world;
+const int* S = solid.data + w * world;
+float* O = (float*)out.data + 3 * w * world;
+const float m0 = mean.data[w][0], m1 = mean.data[w][1], m2 = mean.data[w][2];
+const float* sh = shear.data;
+const float* kp = keep.data;
+{ ADVECTED(C, i, j, k) STORE_FORCED(C, k) }
+#undef ADVECT_CELL
+#undef ADVECTED
+#undef SAMPLE
+#undef FORCE_CELL
+#undef STORE_FORCED
+""")
+def advect_force_cell(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32), h: wp.vec3, dt: float, rk2: int,
+                      mean: wp.array(dtype=wp.vec3), shear: wp.array(dtype=float), keep: wp.array(dtype=float),
+                      relax: float, out: wp.array4d(dtype=wp.vec3), w: int, i: int, j: int, k: int, nx: int, ny: int,
+                      nz: int):
+    """The advected (ADVECTED) and then forced (STORE_FORCED) velocity of cell (i, j, k) of world w into
+    out, which must not be u: the two steps of a fluid step without viscosity in one pass, with the
+    values of advect_cell then force_cell."""
     ...

@@ -157,6 +157,7 @@ EACH_SPLIT(OUT_COPY)
 _GRADIENT = _GRID + GRAD_CELL + r"""
 const float hx = inv_h[0], hy = inv_h[1], hz = inv_h[2];
 float* U = (float*)u.data + 3 * w * world;
+float* V = U;                                          // in place
 const float* P = p.data + w * world;
 const int* M = mask.data + w * world;
 """ + _every_cell("GRAD_CELL")

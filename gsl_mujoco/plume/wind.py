@@ -54,8 +54,9 @@ class WindField:
     Attributes: velocity (vec3 [m/s]), pressure (float, kinematic pressure times dt [m^2/s]),
     solid (int32, 1 inside obstacles), obstacles (vec4 (nworld, max_obstacles)), obstacle_counts
     (int32 (nworld,)), h (vec3 cell size [m]), nworld, cfg, device. With profile=True, step() fills
-    last_timings with ms per phase {"advection" (incl. viscosity), "forcing" (incl. the OU update),
-    "projection", "total"}, synchronising the device between phases. layout: the launch layout,
+    last_timings with ms per phase {"advection" (incl. the OU update and viscosity), "forcing",
+    "projection", "total"}, synchronising the device between phases (the GPU layout without viscosity
+    advects and forces in one pass: "advection" holds both, "forcing" 0). layout: the launch layout,
     "cpu" or "gpu" (default: the device's); the two give the same numbers. sor_block_threads and
     sor_cluster_blocks (GPU layout): a world's SOR is solved by a cluster of that many blocks (1..8;
     CUDA only, 1 on the CPU) of that many threads (32..1024, a multiple of 32); the same numbers, see
@@ -190,7 +191,7 @@ class WindField:
         self.pressure.zero_()
         self._force(self.velocity, 1.0, self._no_drag)    # u = forced power-law profile, 0 in obstacles
         for _ in range(RESET_PROJECTIONS):
-            self._project()
+            self._project(self.velocity)
         self._is_reset = True
 
     def step(self, dt: float | None = None) -> None:
@@ -202,14 +203,7 @@ class WindField:
         cfg = self.cfg
         t0 = self._tick()
         rk2 = int(cfg.advection_order == 2)
-        if self._cpu_layout:                                  # one native loop per world
-            wp.launch(advection_cpu.advect_planes, dim=self.nworld,
-                      inputs=[self.velocity, self.solid, self.h, dt, rk2], outputs=[self._scratch], device=self.device)
-        else:
-            wp.launch(self._kernels.advect, dim=self._threads(), inputs=[self.velocity, self.solid, self.h, dt, rk2],
-                      outputs=[self._scratch], device=self.device)
-        advected = self._diffuse(dt) if cfg.viscosity > 0.0 else self._scratch
-        t1 = self._tick()
+        relax = -math.expm1(-dt / cfg.forcing_timescale)
         decay = wp.vec3(math.exp(-cfg.ou_kappa_uv * dt), math.exp(-cfg.ou_kappa_uv * dt),
                         math.exp(-cfg.ou_kappa_w * dt))
         noise = wp.vec3(_ou_noise(cfg.ou_kappa_uv, cfg.ou_sigma_uv, dt),
@@ -217,9 +211,28 @@ class WindField:
                         _ou_noise(cfg.ou_kappa_w, cfg.ou_sigma_w, dt))
         wp.launch(K.ou_mean_wind, dim=self.nworld, inputs=[self._seeds, self._counter, self._target,
                                                            self._mean, decay, noise], device=self.device)
-        self._force(advected, -math.expm1(-dt / cfg.forcing_timescale), self._drag)
-        t2 = self._tick()
-        self._project()
+        if not self._cpu_layout and cfg.viscosity == 0.0:
+            # GPU without viscosity: advection and forcing in one pass into the scratch field, and the
+            # projection's correction writes the velocity from it (the same values, one pass less)
+            wp.launch(self._kernels.advect_force, dim=self._threads(),
+                      inputs=[self.velocity, self.solid, self.h, dt, rk2, self._mean, self._shear, self._drag, relax],
+                      outputs=[self._scratch], device=self.device)
+            t1 = t2 = self._tick()
+            self._project(self._scratch)
+        else:
+            if self._cpu_layout:                                  # one native loop per world
+                wp.launch(advection_cpu.advect_planes, dim=self.nworld,
+                          inputs=[self.velocity, self.solid, self.h, dt, rk2], outputs=[self._scratch],
+                          device=self.device)
+            else:
+                wp.launch(self._kernels.advect, dim=self._threads(),
+                          inputs=[self.velocity, self.solid, self.h, dt, rk2], outputs=[self._scratch],
+                          device=self.device)
+            advected = self._diffuse(dt) if cfg.viscosity > 0.0 else self._scratch
+            t1 = self._tick()
+            self._force(advected, relax, self._drag)
+            t2 = self._tick()
+            self._project(self.velocity)
         t3 = self._tick()
         if self.profile:
             self.last_timings = {"advection": 1e3 * (t1 - t0), "forcing": 1e3 * (t2 - t1),
@@ -298,22 +311,23 @@ class WindField:
             cur = nxt
         return cur
 
-    def _project(self) -> None:
-        """Helmholtz-Hodge projection: b = D u, red-black SOR on L p = b from the last p, u -= A G p
-        (the CPU layout runs each as one native loop per world, projection_cpu.py)."""
+    def _project(self, src: wp.array) -> None:
+        """Helmholtz-Hodge projection of src into self.velocity: b = D src, red-black SOR on L p = b
+        from the last p, velocity = src - A G p (the CPU layout runs each as one native loop per world,
+        projection_cpu.py, in place: src must be self.velocity there)."""
         cfg, dev = self.cfg, self.device
         if self._cpu_layout:                          # Warp runs CPU threads serially anyway
-            wp.launch(CPU.divergence_planes, dim=self.nworld, inputs=[self.velocity, self._mask, self._inv_h],
+            wp.launch(CPU.divergence_planes, dim=self.nworld, inputs=[src, self._mask, self._inv_h],
                       outputs=[self._rhs], device=dev)
             self._sor_solve(cfg.sor_iterations)
             wp.launch(CPU.subtract_gradient_planes, dim=self.nworld,
                       inputs=[self.velocity, self.pressure, self._mask, self._inv_h], device=dev)
             return
-        wp.launch(self._kernels.divergence, dim=self._threads(), inputs=[self.velocity, self._mask, self._inv_h],
+        wp.launch(self._kernels.divergence, dim=self._threads(), inputs=[src, self._mask, self._inv_h],
                   outputs=[self._rhs], device=dev)
         self._sor_solve(cfg.sor_iterations)
         wp.launch(self._kernels.subtract_gradient, dim=self._threads(),
-                  inputs=[self.velocity, self.pressure, self._mask, self._inv_h], device=dev)
+                  inputs=[src, self.pressure, self._mask, self._inv_h], outputs=[self.velocity], device=dev)
 
     def _sor_solve(self, iterations: int) -> None:
         """`iterations` red-black SOR sweeps of L p = b (p = self.pressure, b = self._rhs) from the p it

@@ -38,7 +38,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from .grid import inside_obstacle
-from .native_cells import advect_cell, divergence_cell, force_cell, subtract_gradient_cell
+from .native_cells import advect_cell, advect_force_cell, divergence_cell, force_cell, subtract_gradient_cell
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
@@ -246,15 +246,25 @@ def step_kernels(nx: int, ny: int, nz: int, per: int) -> SimpleNamespace:
 
     @wp.kernel(module=module)
     def subtract_gradient(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=float),
-                          mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3):
-        """Helmholtz-Hodge correction u <- u - A G p (cells with mask 0 are left as they are;
+                          mask: wp.array4d(dtype=wp.int32), inv_h: wp.vec3, out: wp.array4d(dtype=wp.vec3)):
+        """Helmholtz-Hodge correction out = u - A G p (out = u where the mask is 0; out may be u;
         native_cells.GRAD_CELL)."""
         w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
         for n in range(per):
-            subtract_gradient_cell(u, p, mask, inv_h, w, i, j, c * per + n, nx, ny, nz)
+            subtract_gradient_cell(u, p, mask, inv_h, out, w, i, j, c * per + n, nx, ny, nz)
+
+    @wp.kernel(module=module)
+    def advect_force(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32), h: wp.vec3, dt: float,
+                     rk2: int, mean: wp.array(dtype=wp.vec3), shear: wp.array(dtype=float), keep: wp.array(dtype=float),
+                     relax: float, out: wp.array4d(dtype=wp.vec3)):
+        """advect then force in one pass, out != u (native_cells.advect_force_cell): a fluid step without
+        viscosity reads and writes the field once less."""
+        w, i, j, c = launch_cell(wp.tid(), nx, ny, nc)
+        for n in range(per):
+            advect_force_cell(u, solid, h, dt, rk2, mean, shear, keep, relax, out, w, i, j, c * per + n, nx, ny, nz)
 
     return SimpleNamespace(advect=advect, diffuse_jacobi=diffuse_jacobi, force=force, divergence=divergence,
-                           subtract_gradient=subtract_gradient)
+                           subtract_gradient=subtract_gradient, advect_force=advect_force)
 
 
 @wp.func
