@@ -1,8 +1,8 @@
 """Every Warp module that a GPU run launches on CUDA compiles for the H100/H200's sm_90 with NVRTC,
 which Warp's wheel carries: a CUDA-only compile error shows here, on a machine without a GPU (the
-CPU tests compile the same kernels with Clang). The native modules (`forward_native`, `w1_native`)
-are CPU-only by design and not listed. The fluid step's kernels, made per grid, find their cells
-without integer division."""
+CPU tests compile the same kernels with Clang). The native modules (`forward_native`, `w1_native`,
+`barriers_native`) are CPU-only by design and not listed. The fluid step's kernels, made per grid,
+find their cells without integer division."""
 import importlib
 
 import pytest

@@ -427,3 +427,35 @@ def test_bad_config_and_nworld_raise():
     with pytest.raises(ValueError, match="nworld"):
         RCBF(CFG, 0)
     RCBFConfig(gamma_b=10.0)                          # gamma_b * dt = 1 is allowed
+
+
+@pytest.mark.parametrize("walls", [False, True], ids=["band", "walls"])
+def test_native_pass_equals_the_numpy_formulas_bit_for_bit(walls):
+    """barriers_native.filter_pass (the filter's per-step pass in C++) gives barriers.barrier_values,
+    barrier_lower_bounds, the fast-path test and the smallest barriers bit for bit, on random scenes
+    with unused slots holding nan, a drone at a sphere's centre (no direction) and one with no
+    obstacle; its flags name the worlds whose used slots fail check_obstacle_values."""
+    from gsl_mujoco.safety.barriers import barrier_values
+    from gsl_mujoco.safety.barriers_native import filter_pass
+    from gsl_mujoco.safety.rcbf import barrier_lower_bounds
+
+    cfg = dataclasses.replace(CFG, lateral_walls=walls)
+    rng = np.random.default_rng(7)
+    u, r, obs, counts = random_scene(rng, 400, k_max=cfg.max_obstacles, cfg=cfg)
+    u *= 1.5                                                          # some beyond v_max
+    r[0] = obs[0, 0, :3]
+    counts[1] = 0
+    m = cfg.max_obstacles + (6 if walls else 2)
+    got = filter_pass(r, u, obs, counts.astype(np.int64), m, cfg)
+    h, grad, valid = barrier_values(r, obs, counts, cfg)
+    lower = barrier_lower_bounds(u, h, grad, valid, cfg.max_obstacles, cfg)
+    outside = np.any(lower > 0.0, axis=1) | np.any(np.abs(u) > cfg.v_max, axis=1)
+    k = cfg.max_obstacles
+    for name, want in (("h", h), ("grad", grad), ("valid", valid), ("lower", lower), ("outside", outside),
+                       ("min_barrier", h[:, :k].min(axis=1)), ("min_band", h[:, k:].min(axis=1))):
+        assert got[name].dtype == want.dtype and np.array_equal(got[name], want), name
+    assert 0 < outside.sum() < len(outside) and np.all(got["flags"] == 0)
+    bad = obs.copy()
+    bad[3, 0, 3] = 0.0
+    bad[5, 1, 2] = np.inf
+    assert np.flatnonzero(filter_pass(r, u, bad, counts.astype(np.int64), m, cfg)["flags"]).tolist() == [3, 5]

@@ -13,7 +13,8 @@ import numpy as np
 from ..config import ConfigError, RCBFConfig
 from ..config._validate import check_array
 
-__all__ = ["barriers", "barrier_values", "margins", "num_barriers", "check_inputs"]
+__all__ = ["barriers", "barrier_values", "margins", "num_barriers", "check_inputs", "check_shapes",
+           "check_obstacle_values"]
 
 _TINY = 1e-12   # |r - c| below this has no direction; the gradient falls back to +z (ours)
 
@@ -32,6 +33,14 @@ def margins(num_obstacles: int, cfg: RCBFConfig) -> np.ndarray:
 
 def check_inputs(r, obstacles, counts, nworld: int | None = None, max_obstacles: int | None = None):
     """Validated float64 r (W,3), obstacles (W,K,4) and int counts (W,); messages name the field."""
+    r, obstacles, counts = check_shapes(r, obstacles, counts, nworld, max_obstacles)
+    check_obstacle_values(obstacles, counts)
+    return r, obstacles, counts
+
+
+def check_shapes(r, obstacles, counts, nworld: int | None = None, max_obstacles: int | None = None):
+    """check_inputs without the checks of the slots' values (check_obstacle_values): shapes, finite r,
+    integer counts in [0, K]."""
     r = check_array("r", r, (nworld, 3))
     w = r.shape[0]
     obstacles = check_array("obstacles", obstacles, (w, None, 4), finite=False)
@@ -46,12 +55,17 @@ def check_inputs(r, obstacles, counts, nworld: int | None = None, max_obstacles:
     counts = check_array("counts", counts_in, (w,), dtype=np.int64)
     if np.any((counts < 0) | (counts > k)):
         raise ConfigError(f"counts = {counts.tolist()} must lie in [0, {k}] (the obstacle slots)")
+    return r, obstacles, counts
+
+
+def check_obstacle_values(obstacles: np.ndarray, counts: np.ndarray) -> None:
+    """The slots below counts (in [0, K]) finite with radius > 0; else a ConfigError."""
+    k = obstacles.shape[1]
     used = np.arange(k)[None, :] < counts[:, None]
     if not np.all(np.isfinite(obstacles[used])):
         raise ConfigError("obstacles holds non-finite values in a slot below counts")
     if np.any(obstacles[used][:, 3] <= 0.0):
         raise ConfigError("obstacles radius (column 3) must be > 0 in every slot below counts")
-    return r, obstacles, counts
 
 
 def barriers(r, obstacles, counts, cfg: RCBFConfig):

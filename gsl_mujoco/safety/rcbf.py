@@ -19,7 +19,8 @@ import proxsuite
 
 from ..config import RCBFConfig
 from ..config._validate import check_array
-from .barriers import barrier_values, check_inputs, margins, num_barriers
+from .barriers import check_obstacle_values, check_shapes, margins, num_barriers
+from .barriers_native import filter_pass
 
 __all__ = ["RCBF", "barrier_lower_bounds", "closed_form_single", "qp_rows"]
 
@@ -42,7 +43,9 @@ def barrier_lower_bounds(u_blend, h, grad, valid, num_obstacles: int, cfg: RCBFC
     -gamma_b h_eff + |grad| d_max - grad^T u_blend where valid, -inf elsewhere."""
     h_eff = h - margins(num_obstacles, cfg)
     rhs = -cfg.gamma_b * h_eff + np.linalg.norm(grad, axis=-1) * cfg.d_max
-    return np.where(valid, rhs - np.einsum("wmj,wj->wm", grad, u_blend), -np.inf)
+    # grad^T u_blend summed left to right, as barriers_native does (einsum's order varies)
+    along = (grad[..., 0] * u_blend[:, None, 0] + grad[..., 1] * u_blend[:, None, 1]) + grad[..., 2] * u_blend[:, None, 2]
+    return np.where(valid, rhs - along, -np.inf)
 
 
 def qp_rows(u_blend, h, grad, valid, num_obstacles: int, cfg: RCBFConfig, speed_box: bool = True):
@@ -130,22 +133,22 @@ class RCBF:
         'box_dropped' (speed box released for safety), 'iterations' (ProxSuite; 0 on the fast path).
         """
         cfg, w = self.cfg, self.nworld
-        r, obstacles, counts = check_inputs(r, obstacles, counts, w, cfg.max_obstacles)
+        r, obstacles, counts = check_shapes(r, obstacles, counts, w, cfg.max_obstacles)
         u_blend = check_array("u_blend", u_blend, (w, 3))
         if obstacles.shape[1] < cfg.max_obstacles:   # unused slots are masked by counts
             padded = np.zeros((w, cfg.max_obstacles, 4))
             padded[:, :obstacles.shape[1]] = obstacles
             obstacles = padded
-        h, grad, valid = barrier_values(r, obstacles, counts, cfg)
-
-        # Fast path: x = 0 is feasible, hence optimal (exact): every barrier row's lower bound is <= 0
-        # (eps_s >= 0 is met) and, with the speed box, |u_blend|_inf <= v_max. Only the other worlds'
-        # rows are built and solved.
-        lower = barrier_lower_bounds(u_blend, h, grad, valid, cfg.max_obstacles, cfg)
-        outside = np.any(lower > 0.0, axis=1)
-        if cfg.speed_box:
-            outside |= np.any(np.abs(u_blend) > cfg.v_max, axis=1)
-        need = np.flatnonzero(outside)
+        # barriers.barrier_values, the barrier rows' lower bounds and the fast-path test in one native
+        # pass (barriers_native). Fast path: x = 0 is feasible, hence optimal (exact): every barrier
+        # row's lower bound is <= 0 (eps_s >= 0 is met) and, with the speed box, |u_blend|_inf <= v_max.
+        # Only the other worlds' rows are built and solved.
+        cells = filter_pass(np.ascontiguousarray(r), np.ascontiguousarray(u_blend), np.ascontiguousarray(obstacles),
+                            np.ascontiguousarray(counts), self.num_barriers, cfg)
+        if cells["flags"].any():
+            check_obstacle_values(obstacles, counts)          # raises, naming what is wrong
+        h, grad, valid = cells["h"], cells["grad"], cells["valid"]
+        need = np.flatnonzero(cells["outside"])
         x = np.zeros((w, 4))
         iters = np.zeros(w, dtype=np.int64)
         box_dropped = np.zeros(w, dtype=bool)
@@ -167,12 +170,11 @@ class RCBF:
 
         u_s = x[:, :3]
         correction = np.linalg.norm(u_s, axis=1)
-        k = cfg.max_obstacles
         info = {
             "active": correction > cfg.active_tol,
             "correction": correction,
-            "min_barrier": h[:, :k].min(axis=1) if k else np.full(w, np.inf),
-            "min_band": h[:, k:].min(axis=1),
+            "min_barrier": cells["min_barrier"],
+            "min_band": cells["min_band"],
             "slack": np.maximum(x[:, 3], 0.0),
             "box_dropped": box_dropped,
             "iterations": iters,

@@ -1,0 +1,142 @@
+"""The safety filter's per-step pass over all worlds as one native C++ loop (Warp's func_native on the
+CPU): the barriers h, their gradients and valid mask (barriers.barrier_values), the QP's barrier
+lower bounds (rcbf.barrier_lower_bounds), the fast-path test of RCBF.filter (x = 0 feasible), the
+smallest obstacle and band barriers, and the checks of the obstacle slots below counts
+(barriers.check_obstacle_values; counts must lie in [0, K]). The same float64 operations in the same order as the numpy
+formulas, without contractions, so the values are bit-identical (tests/test_rcbf.py).
+
+Why native: numpy makes ~40 passes over the (W, M) and (W, M, 3) arrays, each a few cells wide, and
+fancy-indexes the used slots to check them; at 8 192 drones that took 23 ms a step on this project's
+2-core CPU and 19 ms on an H100 machine's host (docs/ROOFLINE.md section 22).
+"""
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from ..config import RCBFConfig
+
+wp.set_module_options({"enable_backward": False, "optimization_level": 3})
+
+# One world w: the K obstacle slots, then the planes (floor, ceiling, the walls when there), as in
+# barriers.barrier_values; lower = -gamma_b h_eff + |grad| d_max - grad . u where valid, else -inf;
+# flags bit 0: a non-finite value in a used slot, bit 1: a radius <= 0 (counts are in [0, K]).
+_PASS = r"""
+#pragma clang fp contract(off)
+const int W = r.shape[0], K = obstacles.shape[1], M = h.shape[1];
+const double inf = __builtin_inf(), tiny = 1e-12;
+for (int w = 0; w < W; ++w) {
+  const double* rw = r.data + 3 * w;
+  const double* uw = u_blend.data + 3 * w;
+  const double* ow = obstacles.data + 4 * (long)w * K;
+  double* hw = h.data + (long)w * M;
+  double* gw = grad.data + 3 * (long)w * M;
+  double* lw = lower.data + (long)w * M;
+  wp::uint8* vw = valid.data + (long)w * M;
+  const long n = counts.data[w];
+  int bad = 0;
+  for (int k = 0; k < K; ++k) {
+    const bool used = k < n;
+    const double* c = ow + 4 * k;
+    if (used) {
+      if (!(__builtin_isfinite(c[0]) && __builtin_isfinite(c[1]) && __builtin_isfinite(c[2]) && __builtin_isfinite(c[3])))
+        bad |= 1;
+      if (c[3] <= 0.0) bad |= 2;
+    }
+    const double d0 = rw[0] - (used ? c[0] : 0.0), d1 = rw[1] - (used ? c[1] : 0.0), d2 = rw[2] - (used ? c[2] : 0.0);
+    const double dist = __builtin_sqrt((d0 * d0 + d1 * d1) + d2 * d2);
+    const double safe = dist > tiny ? dist : tiny;
+    double* g = gw + 3 * k;
+    if (!used) { g[0] = 0.0; g[1] = 0.0; g[2] = 0.0; }
+    else if (dist > tiny) { g[0] = d0 / safe; g[1] = d1 / safe; g[2] = d2 / safe; }
+    else { g[0] = 0.0; g[1] = 0.0; g[2] = 1.0; }
+    hw[k] = used ? dist - c[3] : inf;
+    vw[k] = used ? 1 : 0;
+  }
+  for (int j = K; j < M; ++j) {
+    double* g = gw + 3 * j;
+    g[0] = 0.0; g[1] = 0.0; g[2] = 0.0;
+    vw[j] = 1;
+  }
+  hw[K] = +1.0 * (rw[2] - z_min); gw[3 * K + 2] = +1.0;
+  hw[K + 1] = -1.0 * (rw[2] - z_max); gw[3 * (K + 1) + 2] = -1.0;
+  if (M > K + 2) {
+    hw[K + 2] = +1.0 * (rw[0] - 0.0); gw[3 * (K + 2)] = +1.0;
+    hw[K + 3] = -1.0 * (rw[0] - lx); gw[3 * (K + 3)] = -1.0;
+    hw[K + 4] = +1.0 * (rw[1] - 0.0); gw[3 * (K + 4) + 1] = +1.0;
+    hw[K + 5] = -1.0 * (rw[1] - ly); gw[3 * (K + 5) + 1] = -1.0;
+  }
+  bool out = false;
+  double min_obstacle = inf, min_plane = inf;
+  for (int j = 0; j < M; ++j) {
+    const double* g = gw + 3 * j;
+    const double h_eff = hw[j] - (j < K ? delta_s : band_margin);
+    const double rhs = -gamma_b * h_eff + __builtin_sqrt((g[0] * g[0] + g[1] * g[1]) + g[2] * g[2]) * d_max;
+    const double lo = vw[j] ? rhs - ((g[0] * uw[0] + g[1] * uw[1]) + g[2] * uw[2]) : -inf;
+    lw[j] = lo;
+    out = out || lo > 0.0;
+    if (j < K) min_obstacle = hw[j] < min_obstacle ? hw[j] : min_obstacle;
+    else min_plane = hw[j] < min_plane ? hw[j] : min_plane;
+  }
+  if (speed_box)
+    for (int a = 0; a < 3; ++a) out = out || __builtin_fabs(uw[a]) > v_max;
+  outside.data[w] = out ? 1 : 0;
+  min_barrier.data[w] = min_obstacle;
+  min_band.data[w] = min_plane;
+  flags.data[w] = bad;
+}
+"""
+
+
+@wp.func_native(_PASS)
+def _pass(r: wp.array2d(dtype=wp.float64), u_blend: wp.array2d(dtype=wp.float64),
+          obstacles: wp.array3d(dtype=wp.float64), counts: wp.array(dtype=wp.int64), z_min: wp.float64,
+          z_max: wp.float64, lx: wp.float64, ly: wp.float64, delta_s: wp.float64, band_margin: wp.float64,
+          gamma_b: wp.float64, d_max: wp.float64, v_max: wp.float64, speed_box: int,
+          h: wp.array2d(dtype=wp.float64), grad: wp.array3d(dtype=wp.float64), valid: wp.array2d(dtype=wp.uint8),
+          lower: wp.array2d(dtype=wp.float64), outside: wp.array(dtype=wp.uint8),
+          min_barrier: wp.array(dtype=wp.float64), min_band: wp.array(dtype=wp.float64),
+          flags: wp.array(dtype=wp.int32)):
+    ...
+
+
+@wp.kernel
+def _pass_kernel(r: wp.array2d(dtype=wp.float64), u_blend: wp.array2d(dtype=wp.float64),
+                 obstacles: wp.array3d(dtype=wp.float64), counts: wp.array(dtype=wp.int64), z_min: wp.float64,
+                 z_max: wp.float64, lx: wp.float64, ly: wp.float64, delta_s: wp.float64, band_margin: wp.float64,
+                 gamma_b: wp.float64, d_max: wp.float64, v_max: wp.float64, speed_box: int,
+                 h: wp.array2d(dtype=wp.float64), grad: wp.array3d(dtype=wp.float64), valid: wp.array2d(dtype=wp.uint8),
+                 lower: wp.array2d(dtype=wp.float64), outside: wp.array(dtype=wp.uint8),
+                 min_barrier: wp.array(dtype=wp.float64), min_band: wp.array(dtype=wp.float64),
+                 flags: wp.array(dtype=wp.int32)):
+    _pass(r, u_blend, obstacles, counts, z_min, z_max, lx, ly, delta_s, band_margin, gamma_b, d_max, v_max,
+          speed_box, h, grad, valid, lower, outside, min_barrier, min_band, flags)
+
+
+def _cpu(a: np.ndarray, dtype) -> wp.array:
+    return wp.array(a, dtype=dtype, device="cpu", copy=False)
+
+
+def filter_pass(r: np.ndarray, u_blend: np.ndarray, obstacles: np.ndarray, counts: np.ndarray,
+                num_barriers: int, cfg: RCBFConfig) -> dict:
+    """The filter's pass over W worlds: r, u_blend (W,3) float64, obstacles (W,K,4) float64, counts (W,)
+    int64 in [0, K], all C-contiguous, M = num_barriers. Returns h, lower (W,M), grad (W,M,3), valid (W,M) bool,
+    outside (W,) bool (x = 0 infeasible: the world needs the solver), min_barrier, min_band (W,) and
+    flags (W,) int (nonzero: a slot below counts fails barriers.check_obstacle_values)."""
+    w = r.shape[0]
+    out = {"h": np.empty((w, num_barriers)), "grad": np.empty((w, num_barriers, 3)),
+           "valid": np.empty((w, num_barriers), dtype=np.uint8), "lower": np.empty((w, num_barriers)),
+           "outside": np.empty(w, dtype=np.uint8), "min_barrier": np.empty(w), "min_band": np.empty(w),
+           "flags": np.empty(w, dtype=np.int32)}
+    lx, ly = cfg.domain_xy
+    f64 = wp.float64
+    wp.launch(_pass_kernel, dim=1, device="cpu", inputs=[
+        _cpu(r, f64), _cpu(u_blend, f64), _cpu(obstacles, f64), _cpu(counts, wp.int64),
+        f64(cfg.z_min), f64(cfg.z_max), f64(lx), f64(ly), f64(cfg.delta_s), f64(cfg.band_margin),
+        f64(cfg.gamma_b), f64(cfg.d_max), f64(cfg.v_max), int(cfg.speed_box),
+        _cpu(out["h"], f64), _cpu(out["grad"], f64), _cpu(out["valid"], wp.uint8), _cpu(out["lower"], f64),
+        _cpu(out["outside"], wp.uint8), _cpu(out["min_barrier"], f64), _cpu(out["min_band"], f64),
+        _cpu(out["flags"], wp.int32)])
+    out["valid"] = out["valid"].view(bool)
+    out["outside"] = out["outside"].view(bool)
+    return out
