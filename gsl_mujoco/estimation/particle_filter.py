@@ -172,14 +172,21 @@ class ParticleFilter:
     def _streams(self, seed) -> list:
         return [np.random.default_rng(q) for q in world_sequences(seed, self.nworld)]
 
+    def _reseed(self, rows: np.ndarray, seeds) -> None:
+        """The streams of worlds rows from their seeds (full length, one per world): world_sequences'
+        per-world rule, made for those rows only."""
+        seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+        if seeds.size != self.nworld:
+            raise ConfigError(f"seeds has {seeds.size} entries, expected one per world ({self.nworld})")
+        for w, q in zip(rows, world_sequences(seeds[rows], len(rows))):
+            self.rngs[w] = np.random.default_rng(q)
+
     def reset(self, worlds=None, seeds=None) -> None:
         """Uniform prior over the bounds for the given worlds (all if None); seeds (W,) (full
         length, optional) restart those worlds' random streams."""
         idx = np.arange(self.nworld) if worlds is None else np.atleast_1d(np.asarray(worlds))
         if seeds is not None:
-            fresh = self._streams(seeds)
-            for w in idx:
-                self.rngs[w] = fresh[w]
+            self._reseed(idx, seeds)
         lo, hi = self.bounds[:, 0], self.bounds[:, 1]
         for w in idx:
             self.particles[w] = self.rngs[w].uniform(lo, hi, size=(self.cfg.particles, 3))
