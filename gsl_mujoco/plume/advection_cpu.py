@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .native_cells import ADVECT_CELL
+from .native_cells import ADVECT_CELL, ADVECT_CONSTANTS, FIELD_POINTERS
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
@@ -22,10 +22,7 @@ _ADVECT = ADVECT_CELL + r"""
 const int nx = u.shape[1], ny = u.shape[2], nz = u.shape[3];
 const int row = nz, plane = ny * nz;
 const long world = (long)nx * plane;
-const float* __restrict__ U = (const float*)u.data + 3 * w * world;
-const int* __restrict__ S = solid.data + w * world;
-float* __restrict__ O = (float*)out.data + 3 * w * world;
-const float hx = h[0], hy = h[1], hz = h[2];
+""" + FIELD_POINTERS + ADVECT_CONSTANTS + r"""
 // every cell is computed (obstacle cells backtrace their u = 0 to their own centre) and obstacle
 // cells then set to 0: a loop without branches, which vectorises with gathers
 for (int i = 0; i < nx; ++i)

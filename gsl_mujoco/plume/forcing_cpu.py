@@ -11,19 +11,14 @@ from __future__ import annotations
 
 import warp as wp
 
-from .native_cells import FORCE_CELL
+from .native_cells import FIELD_POINTERS, FORCE_CELL, FORCE_CONSTANTS
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
 _FORCE = FORCE_CELL + r"""
 const int nx = u.shape[1], ny = u.shape[2], nz = u.shape[3];
 const long columns = (long)nx * ny, world = columns * nz;
-const float* U = (const float*)u.data + 3 * w * world;
-const int* S = solid.data + w * world;
-float* O = (float*)out.data + 3 * w * world;
-const float m0 = mean.data[w][0], m1 = mean.data[w][1], m2 = mean.data[w][2];
-const float* sh = shear.data;
-const float* kp = keep.data;
+""" + FIELD_POINTERS + FORCE_CONSTANTS + r"""
 for (long col = 0; col < columns; ++col) {
   const long c0 = col * nz;
   // out may alias u: each cell is read before it is written, and by no other iteration

@@ -100,6 +100,22 @@ FORCE_CELL = r"""
   STORE_FORCED(C, K) }
 """
 
+# The pointers of world w that ADVECT_CELL and FORCE_CELL read and write (u, solid, out), and the
+# constants of each: 1 / h ... h, and the forcing's OU mean, shear and drag factors.
+FIELD_POINTERS = r"""
+const float* U = (const float*)u.data + 3 * w * world;
+const int* S = solid.data + w * world;
+float* O = (float*)out.data + 3 * w * world;
+"""
+ADVECT_CONSTANTS = r"""
+const float hx = h[0], hy = h[1], hz = h[2];
+"""
+FORCE_CONSTANTS = r"""
+const float m0 = mean.data[w][0], m1 = mean.data[w][1], m2 = mean.data[w][2];
+const float* sh = shear.data;
+const float* kp = keep.data;
+"""
+
 # A GPU thread's cell: its flat index C in world w and those of its six neighbours (clamped).
 _CELL_AT = r"""
 const int row = nz, plane = ny * nz;
@@ -143,11 +159,7 @@ def subtract_gradient_cell(u: wp.array4d(dtype=wp.vec3), p: wp.array4d(dtype=flo
     ...
 
 
-@wp.func_native(_CELL_AT + ADVECT_CELL + r"""
-const float hx = h[0], hy = h[1], hz = h[2];
-const float* U = (const float*)u.data + 3 * w * world;
-const int* S = solid.data + w * world;
-float* O = (float*)out.data + 3 * w * world;
+@wp.func_native(_CELL_AT + ADVECT_CELL + FIELD_POINTERS + ADVECT_CONSTANTS + r"""
 ADVECT_CELL(C, i, j, k)
 #undef ADVECT_CELL
 #undef ADVECTED
@@ -159,13 +171,7 @@ def advect_cell(u: wp.array4d(dtype=wp.vec3), solid: wp.array4d(dtype=wp.int32),
     ...
 
 
-@wp.func_native(_CELL_AT + FORCE_CELL + r"""
-const float* U = (const float*)u.data + 3 * w * world;
-const int* S = solid.data + w * world;
-float* O = (float*)out.data + 3 * w * world;
-const float m0 = mean.data[w][0], m1 = mean.data[w][1], m2 = mean.data[w][2];
-const float* sh = shear.data;
-const float* kp = keep.data;
+@wp.func_native(_CELL_AT + FORCE_CELL + FIELD_POINTERS + FORCE_CONSTANTS + r"""
 FORCE_CELL(C, k)
 #undef FORCE_CELL
 #undef STORE_FORCED
@@ -177,14 +183,7 @@ def force_cell(u: wp.array4d(dtype=wp.vec3), mean: wp.array(dtype=wp.vec3), soli
     ...
 
 
-@wp.func_native(_CELL_AT + ADVECT_CELL + FORCE_CELL + r"""
-const float hx = h[0], hy = h[1], hz = h[2];
-const float* U = (const float*)u.data + 3 * w * world;
-const int* S = solid.data + w * world;
-float* O = (float*)out.data + 3 * w * world;
-const float m0 = mean.data[w][0], m1 = mean.data[w][1], m2 = mean.data[w][2];
-const float* sh = shear.data;
-const float* kp = keep.data;
+@wp.func_native(_CELL_AT + ADVECT_CELL + FORCE_CELL + FIELD_POINTERS + ADVECT_CONSTANTS + FORCE_CONSTANTS + r"""
 { ADVECTED(C, i, j, k) STORE_FORCED(C, k) }
 #undef ADVECT_CELL
 #undef ADVECTED
