@@ -24,6 +24,10 @@ wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 _PASS = r"""
 #pragma clang fp contract(off)
 const int W = r.shape[0], K = obstacles.shape[1], M = h.shape[1];
+const double* q = constants.data;                      // filter_pass's CONSTANTS, in order
+const double z_min = q[0], z_max = q[1], lx = q[2], ly = q[3], delta_s = q[4], band_margin = q[5],
+             gamma_b = q[6], d_max = q[7], v_max = q[8];
+const bool speed_box = q[9] != 0.0;
 const double inf = __builtin_inf(), tiny = 1e-12;
 for (int w = 0; w < W; ++w) {
   const double* rw = r.data + 3 * w;
@@ -89,28 +93,27 @@ for (int w = 0; w < W; ++w) {
 
 
 @wp.func_native(_PASS)
-def _pass(r: wp.array2d(dtype=wp.float64), u_blend: wp.array2d(dtype=wp.float64),
-          obstacles: wp.array3d(dtype=wp.float64), counts: wp.array(dtype=wp.int64), z_min: wp.float64,
-          z_max: wp.float64, lx: wp.float64, ly: wp.float64, delta_s: wp.float64, band_margin: wp.float64,
-          gamma_b: wp.float64, d_max: wp.float64, v_max: wp.float64, speed_box: int,
-          h: wp.array2d(dtype=wp.float64), grad: wp.array3d(dtype=wp.float64), valid: wp.array2d(dtype=wp.uint8),
-          lower: wp.array2d(dtype=wp.float64), outside: wp.array(dtype=wp.uint8),
-          min_barrier: wp.array(dtype=wp.float64), min_band: wp.array(dtype=wp.float64),
-          flags: wp.array(dtype=wp.int32)):
+def _pass(r: wp.array2d(dtype=wp.float64), u_blend: wp.array2d(dtype=wp.float64), obstacles: wp.array3d(dtype=wp.float64),
+          counts: wp.array(dtype=wp.int64), constants: wp.array(dtype=wp.float64), h: wp.array2d(dtype=wp.float64),
+          grad: wp.array3d(dtype=wp.float64), valid: wp.array2d(dtype=wp.uint8), lower: wp.array2d(dtype=wp.float64),
+          outside: wp.array(dtype=wp.uint8), min_barrier: wp.array(dtype=wp.float64),
+          min_band: wp.array(dtype=wp.float64), flags: wp.array(dtype=wp.int32)):
     ...
 
 
 @wp.kernel
 def _pass_kernel(r: wp.array2d(dtype=wp.float64), u_blend: wp.array2d(dtype=wp.float64),
-                 obstacles: wp.array3d(dtype=wp.float64), counts: wp.array(dtype=wp.int64), z_min: wp.float64,
-                 z_max: wp.float64, lx: wp.float64, ly: wp.float64, delta_s: wp.float64, band_margin: wp.float64,
-                 gamma_b: wp.float64, d_max: wp.float64, v_max: wp.float64, speed_box: int,
-                 h: wp.array2d(dtype=wp.float64), grad: wp.array3d(dtype=wp.float64), valid: wp.array2d(dtype=wp.uint8),
+                 obstacles: wp.array3d(dtype=wp.float64), counts: wp.array(dtype=wp.int64),
+                 constants: wp.array(dtype=wp.float64), h: wp.array2d(dtype=wp.float64),
+                 grad: wp.array3d(dtype=wp.float64), valid: wp.array2d(dtype=wp.uint8),
                  lower: wp.array2d(dtype=wp.float64), outside: wp.array(dtype=wp.uint8),
                  min_barrier: wp.array(dtype=wp.float64), min_band: wp.array(dtype=wp.float64),
                  flags: wp.array(dtype=wp.int32)):
-    _pass(r, u_blend, obstacles, counts, z_min, z_max, lx, ly, delta_s, band_margin, gamma_b, d_max, v_max,
-          speed_box, h, grad, valid, lower, outside, min_barrier, min_band, flags)
+    _pass(r, u_blend, obstacles, counts, constants, h, grad, valid, lower, outside, min_barrier, min_band, flags)
+
+
+# The RCBFConfig fields the pass reads, in the order of _PASS's q[].
+CONSTANTS = ("z_min", "z_max", "lx", "ly", "delta_s", "band_margin", "gamma_b", "d_max", "v_max", "speed_box")
 
 
 def _cpu(a: np.ndarray, dtype) -> wp.array:
@@ -129,11 +132,11 @@ def filter_pass(r: np.ndarray, u_blend: np.ndarray, obstacles: np.ndarray, count
            "outside": np.empty(w, dtype=np.uint8), "min_barrier": np.empty(w), "min_band": np.empty(w),
            "flags": np.empty(w, dtype=np.int32)}
     lx, ly = cfg.domain_xy
+    fields = {"lx": lx, "ly": ly}
+    constants = np.array([float(fields[n] if n in fields else getattr(cfg, n)) for n in CONSTANTS])
     f64 = wp.float64
     wp.launch(_pass_kernel, dim=1, device="cpu", inputs=[
-        _cpu(r, f64), _cpu(u_blend, f64), _cpu(obstacles, f64), _cpu(counts, wp.int64),
-        f64(cfg.z_min), f64(cfg.z_max), f64(lx), f64(ly), f64(cfg.delta_s), f64(cfg.band_margin),
-        f64(cfg.gamma_b), f64(cfg.d_max), f64(cfg.v_max), int(cfg.speed_box),
+        _cpu(r, f64), _cpu(u_blend, f64), _cpu(obstacles, f64), _cpu(counts, wp.int64), _cpu(constants, f64),
         _cpu(out["h"], f64), _cpu(out["grad"], f64), _cpu(out["valid"], wp.uint8), _cpu(out["lower"], f64),
         _cpu(out["outside"], wp.uint8), _cpu(out["min_barrier"], f64), _cpu(out["min_band"], f64),
         _cpu(out["flags"], wp.int32)])
