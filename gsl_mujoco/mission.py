@@ -87,6 +87,8 @@ class Mission:
         self.reseed(seed, seeds)
         self.obstacles = np.zeros((self.nplume, self.plume_cfg.max_obstacles, 4))
         self.counts = np.zeros(self.nplume, dtype=np.int64)
+        self._drone_obstacles = self.obstacles[self.plume_of]
+        self._drone_counts = self.counts[self.plume_of]
         self.steps = np.zeros(W, dtype=np.int64)        # control steps of the current episode
         self.done = np.zeros(W, dtype=bool)             # evaluation mode: episode over
         self.outcome = np.full(W, "", dtype=object)
@@ -120,9 +122,10 @@ class Mission:
 
     def obstacle_clearance(self, r: np.ndarray) -> np.ndarray:
         """Distance from each drone centre to the nearest obstacle surface (W,) [m] (inf without any)."""
-        obs = self.obstacles[self.plume_of]                               # (W,K,4)
-        d = np.linalg.norm(r[:, None, :] - obs[:, :, :3], axis=2) - obs[:, :, 3]
-        valid = np.arange(obs.shape[1])[None, :] < self.counts[self.plume_of][:, None]
+        obs = self._drone_obstacles                                       # (W,K,4)
+        dx, dy, dz = (r[:, None, a] - obs[:, :, a] for a in range(3))
+        d = np.sqrt((dx * dx + dy * dy) + dz * dz) - obs[:, :, 3]          # = np.linalg.norm's sum, in order
+        valid = np.arange(obs.shape[1])[None, :] < self._drone_counts[:, None]
         return np.where(valid, d, np.inf).min(axis=1)
 
     # --- episodes ---
@@ -174,6 +177,10 @@ class Mission:
             self.counts[p] = k
         seeds = self._draw_seeds(self.plume_rngs)
         self.plume.reset(seeds, np.stack([lay["source"] for lay in layouts]), self.obstacles, self.counts)
+        # each drone's plume world's obstacles, gathered once per layout (the safety filter and the
+        # collision test read them every step)
+        self._drone_obstacles = np.ascontiguousarray(self.obstacles[self.plume_of])
+        self._drone_counts = self.counts[self.plume_of]
         for _ in range(self.task.plume_warmup_steps):
             self.plume.step()
         self.plume_steps = 0
@@ -214,8 +221,7 @@ class Mission:
             raise ConfigError(f"actions has shape {actions.shape}, expected ({self.nworld}, 3)")
         live = ~self.done
         r_prev = self.vehicle.position.copy()
-        u_safe, safety = self.onboard.act(actions, r_prev, self.obstacles[self.plume_of],
-                                          self.counts[self.plume_of])
+        u_safe, safety = self.onboard.act(actions, r_prev, self._drone_obstacles, self._drone_counts)
         learn_mask = (safety["phase"] == 1) & live
         u_cmd = np.where(live[:, None], u_safe, 0.0)
         t = self.timer

@@ -218,7 +218,11 @@ class PlumeWorld:
     def __del__(self):
         # a step in flight must not outlive the arrays it writes (on a GPU their frees queue after it)
         if getattr(self, "_in_flight", None) is not None:
-            self.finish()
+            try:
+                self.finish()
+            except RuntimeError as error:     # at interpreter exit the step's thread pools are shut down
+                if "shutdown" not in str(error):
+                    raise
 
     @property
     def in_flight(self) -> bool:
