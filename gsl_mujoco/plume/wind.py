@@ -59,8 +59,8 @@ class WindField:
     advects and forces in one pass: "advection" holds both, "forcing" 0). layout: the launch layout,
     "cpu" or "gpu" (default: the device's); the two give the same numbers. sor_block_threads and
     sor_cluster_blocks (GPU layout): a world's SOR is solved by a cluster of that many blocks (1..8;
-    CUDA only, 1 on the CPU) of that many threads (32..1024, a multiple of 32); the same numbers, see
-    _sor_solve.
+    sm_90+ cards only, 1 on the CPU and older cards) of that many threads (32..1024, a multiple of
+    32); the same numbers, see _sor_solve.
     """
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
@@ -114,8 +114,11 @@ class WindField:
         self._cpu_layout = layout == "cpu"
         self._per = nz if self._cpu_layout else 1
         self._kernels = K.step_kernels(nx, ny, nz, self._per)       # launched over self._threads() threads
-        # a cluster of blocks shares a world on a card only: the CPU runs a block's threads as fibers, one block at a time
-        self.sor_cluster_blocks = int(sor_cluster_blocks) if dev != "cpu" else 1
+        # a cluster of blocks shares a world on an sm_90+ card only (H100, H200): the CPU runs a block's
+        # threads as fibers, one block at a time, and older cards have no clusters (their blocks could
+        # not wait for each other), so there one block solves a world
+        clusters = dev != "cpu" and wp.get_device(dev).arch >= 90
+        self.sor_cluster_blocks = int(sor_cluster_blocks) if clusters else 1
         self._sor = None if self._cpu_layout else K.sor_kernels(nx, ny, nz, self.sor_block_threads,
                                                                 self.sor_cluster_blocks)
         # the SOR's colour-split scratch: the CPU layout's (projection_cpu) or the GPU's groups of 4 cells (wind_kernels)
