@@ -64,7 +64,8 @@ class WindField:
     """
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
-                 layout: str | None = None, sor_block_threads: int = K.SOR_BLOCK_THREADS, sor_cluster_blocks: int = K.SOR_CLUSTER_BLOCKS):
+                 layout: str | None = None, sor_block_threads: int = K.SOR_BLOCK_THREADS,
+                 sor_cluster_blocks: int = K.SOR_CLUSTER_BLOCKS):
         if not isinstance(cfg, PlumeConfig):
             raise ConfigError(f"cfg = {cfg!r} must be a PlumeConfig")
         if isinstance(nworld, bool) or int(nworld) != nworld or nworld < 1:
