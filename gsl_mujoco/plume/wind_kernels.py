@@ -25,10 +25,11 @@ The step's kernels are made per grid (step_kernels, sor_kernels) and launched fl
 compiled in. The pointwise ones handle `per` consecutive cells along z per thread: a whole column on
 the CPU, where Warp runs threads serially and per-thread cost dominates simple kernels, one cell on a
 GPU. For the same reason the CPU runs the projection of a world (divergence, all SOR sweeps, gradient
-correction) in one thread as native vectorised loops (projection_cpu.py), a GPU one SOR colour per
-launch (sor_kernels' half_sweep, a thread per group of 4 cells of a colour); both do the same
-updates in the same order, with the same arithmetic, each in its colour-split layout (split_part's,
-sor_scratch's).
+correction) in one thread as native vectorised loops (projection_cpu.py), a GPU a world's whole SOR
+solve in one launch by a cluster of blocks (sor_kernels' solve, a thread per group of 4 cells of a
+colour, sweep_group); both do the same updates in the same order, with the same arithmetic, each in
+its colour-split layout (split_part's, sor_scratch's). The pointwise operators' cells are
+native_cells' C++, which both layouts run.
 """
 from __future__ import annotations
 
