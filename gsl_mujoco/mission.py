@@ -87,8 +87,7 @@ class Mission:
         self.reseed(seed, seeds)
         self.obstacles = np.zeros((self.nplume, self.plume_cfg.max_obstacles, 4))
         self.counts = np.zeros(self.nplume, dtype=np.int64)
-        self._drone_obstacles = self.obstacles[self.plume_of]
-        self._drone_counts = self.counts[self.plume_of]
+        self._gather_drone_obstacles()
         self.steps = np.zeros(W, dtype=np.int64)        # control steps of the current episode
         self.done = np.zeros(W, dtype=bool)             # evaluation mode: episode over
         self.outcome = np.full(W, "", dtype=object)
@@ -177,13 +176,16 @@ class Mission:
             self.counts[p] = k
         seeds = self._draw_seeds(self.plume_rngs)
         self.plume.reset(seeds, np.stack([lay["source"] for lay in layouts]), self.obstacles, self.counts)
-        # each drone's plume world's obstacles, gathered once per layout (the safety filter and the
-        # collision test read them every step)
-        self._drone_obstacles = np.ascontiguousarray(self.obstacles[self.plume_of])
-        self._drone_counts = self.counts[self.plume_of]
+        self._gather_drone_obstacles()
         for _ in range(self.task.plume_warmup_steps):
             self.plume.step()
         self.plume_steps = 0
+
+    def _gather_drone_obstacles(self) -> None:
+        """Each drone's plume world's obstacles and counts, gathered once per layout (the safety filter
+        and the collision test read them every step)."""
+        self._drone_obstacles = np.ascontiguousarray(self.obstacles[self.plume_of])
+        self._drone_counts = self.counts[self.plume_of]
 
     def _spawn(self, drone: int) -> np.ndarray:
         p = self.plume_of[drone]

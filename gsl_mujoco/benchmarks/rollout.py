@@ -222,7 +222,7 @@ def run(args) -> dict:
     kw = mission_kwargs(args)
     out = {"device": device, "stage": args.stage, "vehicle": args.vehicle,
            "forward_backend": args.forward_backend, "overlap_plume": args.overlap_plume,
-           "sor_solver": mission_kwargs(args)["sor_solver"], "runs": [],
+           "sor_solver": kw["sor_solver"], "runs": [],
            "plume_grid": list(kw.get("plume_cfg", PlumeConfig()).grid)}
     for dpp in args.drones_per_plume:
         for n in args.nworld:

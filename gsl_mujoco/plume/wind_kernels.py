@@ -398,7 +398,7 @@ SOR_CLUSTER_BLOCKS = 8
 
 
 @functools.lru_cache(maxsize=None)
-def sor_kernels(nx: int, ny: int, nz: int, block: int = SOR_BLOCK_THREADS, cluster: int = 1) -> SimpleNamespace:
+def sor_kernels(nx: int, ny: int, nz: int, block: int, cluster: int) -> SimpleNamespace:
     """The GPU layout's SOR kernels for an nx x ny x nz grid, the sizes compiled in, in the colour-split
     layout of sor_scratch (groups of 4 cells of a colour's row): split_static (once per reset, a flat
     launch, a thread per group of 8 cells of both colours) and solve, a whole solve of each world by a
@@ -406,8 +406,8 @@ def sor_kernels(nx: int, ny: int, nz: int, block: int = SOR_BLOCK_THREADS, clust
     each other after each half-sweep (world_sync). A launch per half-sweep cost ~4 us of ramp-up and
     tail each in a CUDA graph, and kept ~52 launches in a row waiting on each other; a block per world
     was bound by its one SM's instruction rate (docs/ROOFLINE.md section 22). The card runs as many
-    worlds at once as clusters fit, 16 of 8 blocks of 1 024 threads on an H100, whose 13.6 MB of split
-    arrays the L2 holds."""
+    worlds at once as clusters fit (WindField's default, 8 blocks of 512 threads: 16-33 on an H100),
+    whose split arrays (0.85 MB each) the L2 holds."""
     nq = sor_groups(nz)
     part = sor_part(nx, ny, nz)
     rows = nx * ny * nq                          # groups of a colour (of 8 cells of both colours for the moves)
@@ -436,13 +436,16 @@ def sor_kernels(nx: int, ny: int, nz: int, block: int = SOR_BLOCK_THREADS, clust
             fluid[w, q] = bits
 
     @wp.func
+    def row_of(g: int):
+        """(i, j, r) of group g = (i ny + j) nq + r of a colour."""
+        return g // (ny * nq), (g // nq) % ny, g % nq
+
+    @wp.func
     def move(p: wp.array4d(dtype=float), b: wp.array4d(dtype=float), split: wp.array3d(dtype=float),
              inward: int, w: int, g: int):
-        """The 8 cells k = 8 r .. 8 r + 7 of row (i, j), g = (i ny + j) nq + r: at the start of a solve
+        """The 8 cells k = 8 r .. 8 r + 7 of row (i, j) of group g (row_of): at the start of a solve
         (inward = 1) p and b into the split layout; at its end (inward = 0) p back from it."""
-        r = g % nq
-        i = g // (ny * nq)
-        j = (g // nq) % ny
+        i, j, r = row_of(g)
         for colour in range(2):
             s = (i + j + colour) & 1
             q = group(colour, i, j, r)
@@ -475,8 +478,8 @@ def sor_kernels(nx: int, ny: int, nz: int, block: int = SOR_BLOCK_THREADS, clust
         for _ in range(iterations):
             for colour in range(2):
                 for g in range(lane, rows, threads):
-                    sweep_group(split, fluid, inv_h2, omega, colour, w, g // (ny * nq), (g // nq) % ny, g % nq,
-                                nx, ny, nq, part)
+                    i, j, r = row_of(g)
+                    sweep_group(split, fluid, inv_h2, omega, colour, w, i, j, r, nx, ny, nq, part)
                 world_sync(clustered)
         for g in range(lane, rows, threads):
             move(p, b, split, 0, w, g)

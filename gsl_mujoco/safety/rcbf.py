@@ -48,12 +48,13 @@ def barrier_lower_bounds(u_blend, h, grad, valid, num_obstacles: int, cfg: RCBFC
     return np.where(valid, rhs - along, -np.inf)
 
 
-def qp_rows(u_blend, h, grad, valid, num_obstacles: int, cfg: RCBFConfig, speed_box: bool = True):
+def qp_rows(u_blend, h, grad, valid, num_obstacles: int, cfg: RCBFConfig, speed_box: bool = True, lower=None):
     """Rows l <= C x <= u of Eq. (rcbf_qp) for x = (u_S, eps_s), batched over worlds.
 
     h, grad, valid as returned by ``barriers``. Returns C (W, M+4, 4), l, u (W, M+4): M barrier
     rows grad^T u_S + eps_s >= -gamma_b h_eff + |grad| d_max - grad^T u_blend (invalid ones free),
     the row eps_s >= 0, and three speed rows |u_blend + u_S|_inf <= v_max (free unless speed_box).
+    lower: the barrier rows' lower bounds if already known (barrier_lower_bounds' values).
     """
     w, m = h.shape
     C = np.zeros((w, m + 4, 4))
@@ -61,7 +62,7 @@ def qp_rows(u_blend, h, grad, valid, num_obstacles: int, cfg: RCBFConfig, speed_
     hi = np.full((w, m + 4), np.inf)
     C[:, :m, :3] = grad
     C[:, :m + 1, 3] = 1.0
-    lo[:, :m] = barrier_lower_bounds(u_blend, h, grad, valid, num_obstacles, cfg)
+    lo[:, :m] = barrier_lower_bounds(u_blend, h, grad, valid, num_obstacles, cfg) if lower is None else lower
     lo[:, m] = 0.0
     C[:, m + 1:, :3] = np.eye(3)
     if speed_box:
@@ -154,7 +155,7 @@ class RCBF:
         box_dropped = np.zeros(w, dtype=bool)
         if need.size:
             C, lo, hi = qp_rows(u_blend[need], h[need], grad[need], valid[need], cfg.max_obstacles, cfg,
-                                cfg.speed_box)
+                                cfg.speed_box, lower=cells["lower"][need])
             for j, i in enumerate(need):
                 self._qps[i].update(C=C[j], l=lo[j], u=hi[j], mu_in=self._mu_in)
             self._solve(need, x, iters)
