@@ -186,8 +186,8 @@ class Onboard:
             rows = np.flatnonzero(valid)
             self.d_kl = np.zeros(self.nworld)
             if rows.size:
-                self.d_kl[rows] = window_mismatch(self.mle.newest(rows, cfg.kl.buffer), theta_mle[rows],
-                                                  self.forward, cfg.kl)
+                newest = self.mle.newest_on_device if self.on_device else self.mle.newest
+                self.d_kl[rows] = window_mismatch(newest(rows, cfg.kl.buffer), theta_mle[rows], self.forward, cfg.kl)
         with t("supervisor"):
             if self.use_pf:
                 fusing = tracking & valid if cfg.supervisor.pf_fusion == "mle_valid" else tracking

@@ -2,6 +2,7 @@
 known source from forward-model data along a survey, window bookkeeping."""
 import numpy as np
 import pytest
+import warp as wp
 
 from gsl_mujoco.config import ConfigError, ForwardConfig, MLEConfig, PlumeConfig, SensorConfig
 from gsl_mujoco.estimation import forward
@@ -287,6 +288,38 @@ def test_validity_waits_for_detections_and_window_is_time_ordered():
         np.testing.assert_array_equal(newest[key][1], win[key][0, 1:])
     mle.reset([1])
     assert mle.window()["count"][1] == 0 and not mle.estimate()[1][1]
+
+
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(
+    not wp.is_cuda_available(), reason="no CUDA device"))])
+def test_device_mirror_of_the_window_holds_the_host_samples(device):
+    """With the warp backend the window's mirror on the device (window_device.py) gives the host's
+    samples through masked steps, ring wrap-arounds and resets: newest_on_device is newest() bit for
+    bit, and the search's window is upload_window() of the host's samples (the centred y to float32
+    rounding of the mean, the rest exactly)."""
+    cfg, sensor = MLEConfig(alpha=-0.3, window=7), SensorConfig()
+    mle = MLE(cfg, PLUME, nworld=4, forward_cfg=ForwardConfig(backend="warp"), device=device)
+    rng = np.random.default_rng(2)
+    seen = set()
+    for k in range(40):
+        if k in (12, 25):
+            mle.reset([k % 4, 3])
+        y = sensor.bias + np.where(rng.random(4) < 0.5, rng.uniform(1e-3, 1e-2, 4), 0.0)
+        mle.add(y, rng.uniform(0, 100, (4, 3)), rng.normal(1.5, 0.3, (4, 3)), mask=rng.random(4) < 0.8)
+        rows = np.array([3, 0, 2]) if k % 2 else np.array([1])
+        for n in (3, 7, 9):
+            host, device = mle.newest(rows, n), mle.newest_on_device(rows, n)
+            for key in ("y", "r", "wind", "mask"):
+                np.testing.assert_array_equal(device[key].cpu().numpy(), host[key])
+        filled = np.minimum(mle._count[rows], cfg.window)
+        seen |= {"filling" if c < cfg.window else "wrapped" for c in mle._count[rows]}
+        mask = np.arange(cfg.window)[None, :] < filled[:, None]
+        want = mle.forward.upload_window(centred(mle._y[rows], mask.astype(float)), mask, mle._r[rows],
+                                         mle._u[rows]).numpy()
+        got = mle._device_window.search_window(rows, filled).cpu().numpy()
+        np.testing.assert_array_equal(got[..., 1:], want[..., 1:])
+        np.testing.assert_allclose(got[..., 0], want[..., 0], rtol=1e-6, atol=1e-12)
+    assert seen == {"filling", "wrapped"}
 
 
 def test_detections_are_counted_as_samples_enter_and_leave_the_window():

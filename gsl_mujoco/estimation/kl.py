@@ -1,8 +1,8 @@
 """KL-divergence model-mismatch detector, Eqs. (softmax_kl, kl_mismatch) (paper III-A-3).
 
 The arithmetic is torch's, in float64, on the device its inputs live on: with the forward model's
-"warp" backend on a GPU the window's predictions stay on the card and only the scores (W,) come
-back; elsewhere the host's numpy buffers are viewed as CPU tensors without a copy.
+"warp" backend on a GPU the window's samples (MLE.newest_on_device) and predictions stay on the card
+and only the scores (W,) come back; elsewhere the host's numpy buffers are viewed as CPU tensors without a copy.
 """
 from __future__ import annotations
 
@@ -79,12 +79,17 @@ def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
 def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) -> np.ndarray:
     """D_KL over the samples of MLE.newest(worlds, cfg.buffer) ('y', 'r', 'wind', 'mask'), predicted
     at theta (W,3) with each sample's filtered wind -> (W,). With the forward model's "warp" backend
-    the samples go to its device in two uploads (the forward kernel's float32 inputs by
-    ForwardModel.predict_uploaded, y and the mask in float64) and the scores come back in one copy."""
+    the samples are on its device (MLE.newest_on_device) or go there in two uploads (the forward
+    kernel's float32 inputs by ForwardModel.predict_uploaded, y and the mask in float64); the scores
+    come back in one copy."""
     theta = np.asarray(theta, dtype=float)
     if forward.cfg.backend != "warp":
         pred = forward.predict(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
         return kl_mismatch(samples["y"], pred, cfg.tau, samples["mask"])
+    if torch.is_tensor(samples["y"]):
+        th = torch.as_tensor(theta[:, None, :], device=samples["y"].device)
+        pred = forward.predict_on_device(samples["r"], samples["wind"], th)[:, 0, :]
+        return _kl(samples["y"], pred, float(cfg.tau), samples["mask"]).cpu().numpy()
     pred = forward.predict_uploaded(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
     k = pred.shape[1]
     y_and_mask = _tensor(np.concatenate([np.asarray(samples["y"], dtype=float),

@@ -9,11 +9,13 @@ and a hill-climb on the fine lattice (at most `polish_steps` moves) to a local m
 forward model's "numpy" backend the refinement and the hill-climb predict each distinct position
 once per search (ScoreMemo: about half the candidates repeat one), and the scores are those of the
 full prediction arrays, bit for bit. With "warp" the coarse cache and the whole search live on the
-model's device (mle_device.py): a search moves its window there and its estimates back.
+model's device (mle_device.py), and so does a mirror of the window (window_device.py): each sample
+goes there once, and a search takes back only its estimates.
 """
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
 from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
@@ -22,6 +24,7 @@ from . import forward as forward_model
 from .forward import ForwardModel, check_bounds, source_bounds, world_blocks
 from .fractional import DeviceFractionalWindFilter, FractionalWindFilter
 from .mle_device import DeviceSearch
+from .window_device import DeviceWindow
 
 __all__ = ["centred", "projected_correlation", "by_worlds", "ScoreMemo", "MLE"]
 
@@ -153,6 +156,7 @@ class MLE:
             self._grid = self.forward.vectors(self.coarse_grid)
             self._device_search = DeviceSearch(self.forward, cfg, self.coarse_grid, self.coarse_spacing,
                                                self.bounds, W)
+            self._device_window = DeviceWindow(W, N, self.forward.device)
         else:
             self._a_coarse = np.zeros((W, Hc, N), dtype=np.float32)
         self._count = np.zeros(W, dtype=np.int64)                    # samples added since reset
@@ -172,6 +176,8 @@ class MLE:
         self.wind_filter.reset(idx)
         for buf in (self._y, self._r, self._u) + (() if self._on_device else (self._a_coarse,)):
             buf[idx] = 0.0
+        if self._on_device:
+            self._device_window.reset(idx)
         self._count[idx] = 0
         self._detected[idx] = 0
         self._dirty[idx] = 0
@@ -194,7 +200,9 @@ class MLE:
         self._detected[idx] += self._is_detection(y[idx]).astype(np.int64) - leaving
         self._y[idx, slot], self._r[idx, slot], self._u[idx, slot] = y[idx], r[idx], u[idx]
         if self._on_device:
-            self.forward.predict_into(self._a_coarse, idx, slot, r[idx], u[idx], self._grid)
+            new = self._device_window.write(idx, slot, y[idx], r[idx], u[idx])
+            self.forward.predict_into(self._a_coarse, new["rows"], new["slots"], new["points"], new["wind"],
+                                      self._grid)
         else:
             grid = np.broadcast_to(self.coarse_grid, (idx.size,) + self.coarse_grid.shape)
             self._a_coarse[idx, :, slot] = self.forward.predict(r[idx, None, :], u[idx], grid)[:, :, 0]
@@ -228,6 +236,13 @@ class MLE:
         take = lambda a: a[rows[:, None], slots]
         return {"y": take(self._y), "r": take(self._r), "wind": take(self._u), "mask": mask}
 
+    def newest_on_device(self, worlds, n: int) -> dict:
+        """newest() as torch tensors on the forward model's device, gathered there (warp backend)."""
+        if not self._on_device:
+            raise ConfigError("MLE.newest_on_device needs forward.backend 'warp'")
+        rows = np.asarray(worlds, dtype=np.int64).reshape(-1)
+        return self._device_window.newest(rows, self._count[rows], n)
+
     def detections(self) -> np.ndarray:
         """Detections in each world's window, y - b > 3 sigma_e (W,) int (counted as samples enter
         and leave the ring)."""
@@ -254,12 +269,12 @@ class MLE:
         """Coarse-to-fine maximisation of Eq. (proj_mle) for the worlds idx -> (len(idx), 3)."""
         cfg = self.cfg
         filled = np.minimum(self._count[idx], cfg.window)
+        if self._on_device:                       # the whole search on the device (mle_device.py)
+            window = wp.from_torch(self._device_window.search_window(idx, filled))
+            return self._device_search.run(self._a_coarse, idx, window)
         mask = np.arange(cfg.window)[None, :] < filled[:, None]
         sel = slice(None) if idx.size == self.nworld else idx          # no copy when all worlds search
         Y, R, U = self._y[sel], self._r[sel], self._u[sel]
-        if self._on_device:                       # the whole search on the device (mle_device.py)
-            window = self.forward.upload_window(centred(Y, mask.astype(float)), mask, R, U)
-            return self._device_search.run(self._a_coarse, idx, window)
         # the host's search, by blocks of worlds that stay in cache (the same numbers)
         score = by_worlds(len(idx), self._a_coarse[0].size, lambda b: projected_correlation(
             Y[b], self._a_coarse[idx[b]], cfg.eps_mle, mask[b], cfg.nonnegative))

@@ -1,0 +1,69 @@
+"""The MLE's sliding window of samples (y, r, filtered wind) mirrored on the forward model's device.
+
+With ForwardConfig.backend "warp" the MLE's search (mle_device.py) and the KL detector (kl.py) read
+window samples on the device. Each control step sends only the new samples there (MLE.add), so that
+a search or a KL check gathers its worlds' samples on the device instead of gathering them on the host
+and uploading them (at 8 192 worlds ~0.5 k searching and ~2.5 k checked worlds a step, ~10 MB).
+
+The ring has the slots of the host's (MLE._y, _r, _u: slot k % N holds a world's k-th sample since
+its reset), in float64: the values read here are the host's, bit for bit.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+__all__ = ["DeviceWindow"]
+
+
+class DeviceWindow:
+    """(W, N, 7) samples (y, r_x, r_y, r_z, u_x, u_y, u_z) on `device` (a torch device)."""
+
+    def __init__(self, nworld: int, window: int, device):
+        self.device = torch.device(device)
+        self.window = int(window)
+        self._ring = torch.zeros((int(nworld), self.window, 7), dtype=torch.float64, device=self.device)
+        self._cols = torch.arange(self.window, device=self.device)
+
+    def reset(self, worlds: np.ndarray) -> None:
+        """Zero the worlds' samples, as MLE.reset zeroes the host's."""
+        self._ring[torch.as_tensor(np.asarray(worlds, dtype=np.int64), device=self.device)] = 0.0
+
+    def write(self, rows: np.ndarray, slots: np.ndarray, y: np.ndarray, r: np.ndarray, u: np.ndarray) -> dict:
+        """Store sample (y[i], r[i], u[i]) in slot slots[i] of world rows[i], in one upload; -> the
+        uploaded rows, slots (int32), points and winds (float32 (n,3)) as device tensors, for the
+        forward model's predict_into."""
+        packed = np.concatenate([np.asarray(rows, dtype=float)[:, None], np.asarray(slots, dtype=float)[:, None],
+                                 np.asarray(y, dtype=float)[:, None], r, u], axis=1)
+        data = torch.as_tensor(packed, device=self.device)
+        index = data[:, :2].to(torch.int64)
+        self._ring[index[:, 0], index[:, 1]] = data[:, 2:]
+        return {"rows": index[:, 0].to(torch.int32), "slots": index[:, 1].to(torch.int32),
+                "points": data[:, 3:6].to(torch.float32), "wind": data[:, 6:9].to(torch.float32)}
+
+    def search_window(self, rows: np.ndarray, filled: np.ndarray) -> torch.Tensor:
+        """The window of ForwardModel.upload_window for the worlds rows (n,) with filled (n,) samples:
+        (n, N, 8) float32 (y centred over the filled slots as mle.centred, the 0/1 mask, r, u), slots in
+        ring order as MLE._search uploads them."""
+        n = len(rows)
+        index = torch.as_tensor(np.concatenate([rows, filled]).astype(np.int64), device=self.device)
+        samples = self._ring[index[:n]]
+        mask = (self._cols[None, :] < index[n:, None]).to(torch.float64)
+        y = samples[:, :, 0]
+        mean = (y * mask).sum(dim=1, keepdim=True) / mask.sum(dim=1, keepdim=True).clamp(min=1.0)
+        return torch.cat([((y - mean) * mask)[:, :, None], mask[:, :, None], samples[:, :, 1:]],
+                         dim=2).to(torch.float32)
+
+    def newest(self, rows: np.ndarray, count: np.ndarray, n: int) -> dict:
+        """MLE.newest on the device: the newest n (<= N) samples of the worlds rows (k,), which hold
+        count (k,) samples since their reset, as device tensors 'y' (k,n), 'r' and 'wind' (k,n,3) and
+        'mask' (k,n) bool; the very values MLE.newest gathers on the host."""
+        k, N, n = len(rows), self.window, min(int(n), self.window)
+        index = torch.as_tensor(np.concatenate([rows, count]).astype(np.int64), device=self.device)
+        count_t = index[k:]
+        filled = count_t.clamp(max=N)
+        cols = (filled - n).clamp(min=0)[:, None] + self._cols[None, :n]
+        slots = ((count_t - filled)[:, None] + cols.clamp(max=N - 1)) % N
+        samples = self._ring[index[:k, None], slots]
+        return {"y": samples[:, :, 0], "r": samples[:, :, 1:4], "wind": samples[:, :, 4:7],
+                "mask": cols < filled[:, None]}
