@@ -100,17 +100,22 @@ def test_with_numpys_draws_a_resampling_gives_the_numpy_filters_particles():
 
 def test_posterior_shift_is_the_w1_of_the_host_reward():
     """Delta W1 on the device equals rewards.posterior_shift of the same clouds, across resamplings
-    (moved particles) and plain updates (the same support)."""
+    (moved particles: the merged clouds), plain updates (the same support: the cached sort, refreshed
+    after each resampling) and resets (no shift), for any order of the worlds asked."""
     pf = DeviceParticleFilter(ParticleFilterConfig(particles=400), PLUME, nworld=2, seed=2)
     kinds = set()
-    for y, r in measurements(SENSOR.noise_std):
+    for step, (y, r) in enumerate(measurements(SENSOR.noise_std)):
+        if step == 40:
+            pf.reset([1])
+            np.testing.assert_array_equal(pf.posterior_shift([1]), [0.0])
         pf.update(y, r, WIND)
-        got = pf.posterior_shift([0, 1])
+        rows = [1, 0] if step % 2 else [0, 1]
+        got = pf.posterior_shift(rows)
         before = pf._particles_before.cpu().numpy(), pf._weights_before.cpu().numpy()
         want = posterior_shift(*before, pf.particles, pf.weights, moved=pf.resampled)
-        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
-        kinds |= set(pf.resampled.tolist())
-    assert kinds == {True, False}
+        np.testing.assert_allclose(got, want[rows], rtol=1e-9, atol=1e-12)
+        kinds.add(tuple(pf.resampled[rows]))
+    assert {(True, False), (False, True), (False, False)} <= kinds
 
 
 def test_merged_w1_of_unequal_clouds():

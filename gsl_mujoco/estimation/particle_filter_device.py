@@ -48,6 +48,14 @@ def merged_w1(x_a: torch.Tensor, w_a: torch.Tensor, x_b: torch.Tensor, w_b: torc
     return (cdf[:, :-1].abs() * (z[:, 1:] - z[:, :-1])).sum(dim=(1, 2))
 
 
+def sorted_w1(order: torch.Tensor, gaps: torch.Tensor, signed: torch.Tensor) -> torch.Tensor:
+    """merged_w1 of two weightings of one cloud (n,N,3) from its sort along axis 1, order (n,N,3) and
+    gaps (n,N-1,3) between consecutive sorted coordinates, and the difference of the normalised
+    weights signed (n,N): sum_i |F_a(z_i) - F_b(z_i)| (z_{i+1} - z_i) (rewards.sorted_w1_sum)."""
+    cdf = torch.cumsum(torch.gather(signed[:, :, None].expand_as(order), 1, order), dim=1)
+    return (cdf[:, :-1].abs() * gaps).sum(dim=(1, 2))
+
+
 class DeviceParticleFilter:
     """ParticleFilter's interface and equations over ensembles on `device` (module doc). Each world
     draws from its own Philox stream (`seed`: one int, split per world, or one per world)."""
@@ -70,6 +78,13 @@ class DeviceParticleFilter:
         self._particles, self._weights = torch.zeros((W, n, 3), **f64), torch.full((W, n), 1.0 / n, **f64)
         self._particles_before, self._weights_before = torch.zeros((W, n, 3), **f64), torch.zeros((W, n), **f64)
         self.resampled = np.zeros(W, dtype=bool)
+        # the particles' sort along each axis (order, gaps) for posterior_shift, until they move; and
+        # whether a world's particles are those of its posterior before (then _particles_before is
+        # stale: it is written only where the particles move, at a resampling)
+        self._order = torch.zeros((W, n, 3), dtype=torch.int64, device=self.dev)
+        self._gaps = torch.zeros((W, n - 1, 3), **f64)
+        self._order_stale = np.ones(W, dtype=bool)
+        self._same_support = np.ones(W, dtype=bool)
         self._moments = None             # estimate and entropy on the host, until the ensembles change
         self.reset()
 
@@ -114,12 +129,36 @@ class DeviceParticleFilter:
 
     def posterior_shift(self, worlds) -> np.ndarray:
         """Delta W1 of Eq. (r_emd) (n,) of the worlds (n,) between their posterior before the latest
-        update and now, computed on the device (merged_w1)."""
-        rows = torch.as_tensor(np.asarray(worlds, dtype=np.int64).reshape(-1), device=self.dev)
-        if rows.numel() == 0:
+        update (or reset) and now, computed on the device: from the particles' cached sort where they
+        did not move (sorted_w1), on the merged clouds where they were resampled (merged_w1)."""
+        rows = np.asarray(worlds, dtype=np.int64).reshape(-1)
+        if rows.size == 0:
             return np.zeros(0)
-        return merged_w1(self._particles[rows], self._weights[rows], self._particles_before[rows],
-                         self._weights_before[rows]).cpu().numpy()
+        same = self._same_support[rows]
+        self._sort(rows[same])
+        index = torch.as_tensor(np.concatenate([rows[same], np.flatnonzero(same), rows[~same], np.flatnonzero(~same)]),
+                                device=self.dev)
+        k = int(same.sum())
+        kept, at_kept, moved, at_moved = index[:k], index[k:2 * k], index[2 * k:rows.size + k], index[rows.size + k:]
+        unit = lambda w: w / w.sum(dim=1, keepdim=True)
+        out = torch.empty(rows.size, dtype=torch.float64, device=self.dev)
+        if k:
+            out[at_kept] = sorted_w1(self._order[kept], self._gaps[kept],
+                                     unit(self._weights[kept]) - unit(self._weights_before[kept]))
+        if k < rows.size:
+            out[at_moved] = merged_w1(self._particles[moved], self._weights[moved], self._particles_before[moved],
+                                      self._weights_before[moved])
+        return out.cpu().numpy()
+
+    def _sort(self, rows: np.ndarray) -> None:
+        """Refresh the cached sort of the worlds rows whose particles moved since it was taken."""
+        stale = rows[self._order_stale[rows]]
+        if stale.size == 0:
+            return
+        index = torch.as_tensor(stale, device=self.dev)
+        z, self._order[index] = torch.sort(self._particles[index], dim=1)
+        self._gaps[index] = z[:, 1:] - z[:, :-1]
+        self._order_stale[stale] = False
 
     # --- updates ---
     def reset(self, worlds=None, seeds=None) -> None:
@@ -132,9 +171,11 @@ class DeviceParticleFilter:
         if seeds is not None:
             self.streams.reseed(idx, np.asarray(seeds, dtype=np.int64).reshape(-1)[idx])
         n = self.cfg.particles
-        self._particles[idx] = self._uniform_in_bounds(idx, n)
-        self._weights[idx] = 1.0 / n
+        rows = torch.as_tensor(idx, device=self.dev)
+        self._particles[rows] = self._particles_before[rows] = self._uniform_in_bounds(idx, n)
+        self._weights[rows] = self._weights_before[rows] = 1.0 / n
         self.resampled[idx] = False
+        self._order_stale[idx], self._same_support[idx] = True, True
 
     def _uniform_in_bounds(self, idx, m: int) -> torch.Tensor:
         return self._lo + (self._hi - self._lo) * self.streams.uniform(idx, 3 * m).view(len(idx), m, 3)
@@ -164,7 +205,7 @@ class DeviceParticleFilter:
         index = packed[:m + n].long()
         masked, rows = index[:m], index[m:]
         self._weights_before[masked] = self._weights[masked]
-        self._particles_before[masked] = self._particles[masked]
+        self._same_support[masked_idx] = True
         if n == 0:
             return
         data = packed[m + n:].view(n, 7)
@@ -185,6 +226,8 @@ class DeviceParticleFilter:
         then the defensive particles."""
         rows, cfg = torch.as_tensor(idx, device=self.dev), self.cfg
         w, p = self._weights[rows], self._particles[rows]
+        self._particles_before[rows] = p
+        self._order_stale[idx], self._same_support[idx] = True, False
         est = torch.einsum("wn,wnc->wc", w, p)
         spread = torch.sqrt(torch.einsum("wn,wnc->wc", w, (p - est[:, None, :]) ** 2))
         std = spread.mul(cfg.jitter_scale).clamp(min=cfg.jitter_min)
