@@ -11,9 +11,9 @@ from gsl_mujoco.plume.world import DRIFT_AXES, PlumeWorld, SourceDrift
 SMALL = dict(domain=(64.0, 32.0, 32.0), grid=(16, 8, 8), puff_capacity=128)
 
 
-def make(nworld=1, obstacles=None, counts=None, sources=None, **kw):
+def make(nworld=1, obstacles=None, counts=None, sources=None, layout=None, **kw):
     cfg = PlumeConfig(**{**SMALL, **kw})
-    world = PlumeWorld(cfg, nworld)
+    world = PlumeWorld(cfg, nworld, layout=layout)
     obstacles = np.zeros((nworld, 0, 4)) if obstacles is None else obstacles
     counts = np.zeros(nworld, int) if counts is None else counts
     sources = np.tile([10.0, 16.0, 2.0], (nworld, 1)) if sources is None else sources
@@ -62,10 +62,13 @@ def test_graph_replay_on_the_cpu_equals_eager_steps_with_any_number_of_threads()
         PlumeWorld(PlumeConfig(**SMALL), 2).wind.worlds(1, 1)
 
 
-def test_step_async_reads_the_present_until_finish_then_equals_step_bit_for_bit():
+@pytest.mark.parametrize("layout, viscosity", [("cpu", 0.0), ("gpu", 0.0), ("gpu", 0.05)])
+def test_step_async_reads_the_present_until_finish_then_equals_step_bit_for_bit(layout, viscosity):
     """While a step_async() is in flight the queries see the state from before it (wind, gas, the
-    drifting source); after finish() the state is step()'s exactly; reset() waits for it."""
-    kw = dict(source_drift=True, drift_sigma=0.5)
+    drifting source); after finish() the state is step()'s exactly; reset() waits for it. Kept as a
+    copy, or by reference where the GPU layout double-buffers the velocity (no viscosity: the field a
+    step starts from is never written by it)."""
+    kw = dict(source_drift=True, drift_sigma=0.5, layout=layout, viscosity=viscosity)
     (_, ahead), (_, plain) = make(nworld=3, **kw), make(nworld=3, **kw)
     probe = np.random.default_rng(0).uniform([10, 12, 0], [30, 20, 5], size=(3, 9, 3))
     read = lambda w: (w.concentration(probe), w.wind_at(probe), w.source, *w.probe(probe))
@@ -85,6 +88,8 @@ def test_step_async_reads_the_present_until_finish_then_equals_step_bit_for_bit(
         assert not np.array_equal(after[0], before[0]) and not np.array_equal(after[2], before[2])
         for a, b in zip(read(ahead), after):
             np.testing.assert_array_equal(a, b)
+    by_reference = layout == "gpu" and viscosity == 0.0
+    assert ahead._kept._by_reference == by_reference and sorted(ahead._graphs) == ([0, 1] if by_reference else [0])
     ahead.step_async()
     ahead.reset([1, 2, 3], np.tile([10.0, 16.0, 2.0], (3, 1)), np.zeros((3, 0, 4)), np.zeros(3, int))
     assert not ahead.in_flight and ahead.steps == 0

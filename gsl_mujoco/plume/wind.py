@@ -125,6 +125,12 @@ class WindField:
         # the SOR's colour-split scratch: the CPU layout's (projection_cpu) or the GPU's groups of 4 cells (wind_kernels)
         self._inv_diag = wp.zeros(self.shape, dtype=float, device=dev)
         self._sor_split = (CPU if self._cpu_layout else K).sor_scratch(W, cfg.grid, dev)
+        # GPU layout without viscosity (the fused advection and forcing): the projection's correction
+        # writes the new velocity into _scratch2 (which only the viscosity's sweeps use otherwise) and
+        # the two swap (flip), so a step never writes the field it starts from: PlumeWorld reads that
+        # field while a step is in flight without keeping a copy of it
+        self.double_buffered = not self._cpu_layout and cfg.viscosity == 0.0
+        self.parity = 0                                 # flips so far, mod 2
         # per level k: power-law factor (z_k / z_ref)^alpha_s and ground-drag factor 1 - c (1 - k/n)
         z = (np.arange(nz) + 0.5) * dz
         k = np.arange(nz)
@@ -222,7 +228,8 @@ class WindField:
                       inputs=[self.velocity, self.solid, self.h, dt, rk2, self._mean, self._shear, self._drag, relax],
                       outputs=[self._scratch], device=self.device)
             t1 = t2 = self._tick()
-            self._project(self._scratch)
+            self._project(self._scratch, out=self._scratch2)
+            self.flip()
         else:
             if self._cpu_layout:                                  # one native loop per world
                 wp.launch(advection_cpu.advect_planes, dim=self.nworld,
@@ -241,6 +248,13 @@ class WindField:
         if self.profile:
             self.last_timings = {"advection": 1e3 * (t1 - t0), "forcing": 1e3 * (t2 - t1),
                                  "projection": 1e3 * (t3 - t2), "total": 1e3 * (t3 - t0)}
+
+    def flip(self, times: int = 1) -> None:
+        """Swap velocity and its second buffer `times` times (double_buffered only; else nothing): what
+        a step does after its correction, and what a replay of captured steps leaves to the host."""
+        if self.double_buffered and times % 2:
+            self.velocity, self._scratch2 = self._scratch2, self.velocity
+            self.parity ^= 1
 
     # the arrays with one entry per world (views of them make worlds())
     _PER_WORLD = ("velocity", "_scratch", "_scratch2", "pressure", "_rhs", "solid", "_mask", "obstacles",
@@ -315,11 +329,12 @@ class WindField:
             cur = nxt
         return cur
 
-    def _project(self, src: wp.array) -> None:
-        """Helmholtz-Hodge projection of src into self.velocity: b = D src, red-black SOR on L p = b
-        from the last p, velocity = src - A G p (the CPU layout runs each as one native loop per world,
-        projection_cpu.py, in place: src must be self.velocity there)."""
+    def _project(self, src: wp.array, out: wp.array | None = None) -> None:
+        """Helmholtz-Hodge projection of src into out (default self.velocity): b = D src, red-black SOR
+        on L p = b from the last p, out = src - A G p (the CPU layout runs each as one native loop per
+        world, projection_cpu.py, in place: src and out must be self.velocity there)."""
         cfg, dev = self.cfg, self.device
+        out = self.velocity if out is None else out
         if self._cpu_layout:                          # Warp runs CPU threads serially anyway
             wp.launch(CPU.divergence_planes, dim=self.nworld, inputs=[src, self._mask, self._inv_h],
                       outputs=[self._rhs], device=dev)
@@ -331,7 +346,7 @@ class WindField:
                   outputs=[self._rhs], device=dev)
         self._sor_solve(cfg.sor_iterations)
         wp.launch(self._kernels.subtract_gradient, dim=self._threads(),
-                  inputs=[src, self.pressure, self._mask, self._inv_h], outputs=[self.velocity], device=dev)
+                  inputs=[src, self.pressure, self._mask, self._inv_h], outputs=[out], device=dev)
 
     def _sor_solve(self, iterations: int) -> None:
         """`iterations` red-black SOR sweeps of L p = b (p = self.pressure, b = self._rhs) from the p it

@@ -123,16 +123,18 @@ class SourceDrift:
 class PlumeWorld:
     """WindField + PuffSet + source (OU drift when cfg.source_drift) + clock, for nworld worlds.
     sor_solver: (threads per block, blocks per cluster) that solve a world's SOR on a card (WindField's
-    sor_block_threads, sor_cluster_blocks; None: wind_kernels' defaults); the same numbers."""
+    sor_block_threads, sor_cluster_blocks; None: wind_kernels' defaults); layout: WindField's (None:
+    the device's); the same numbers."""
 
     def __init__(self, cfg: PlumeConfig, nworld: int = 1, device: str = "cpu", profile: bool = False,
-                 graph: bool = True, threads: int | None = None, sor_solver: tuple | None = None):
+                 graph: bool = True, threads: int | None = None, sor_solver: tuple | None = None,
+                 layout: str | None = None):
         self.cfg = cfg
         self.nworld = int(nworld)
         self.device = resolve_device(device)
         block, cluster = sor_solver or (SOR_BLOCK_THREADS, SOR_CLUSTER_BLOCKS)
-        self.wind = WindField(cfg, self.nworld, self.device, profile=profile, sor_block_threads=block,
-                              sor_cluster_blocks=cluster)
+        self.wind = WindField(cfg, self.nworld, self.device, profile=profile, layout=layout,
+                              sor_block_threads=block, sor_cluster_blocks=cluster)
         self.puffs = PuffSet(cfg, self.nworld, self.device)
         self.drift = SourceDrift(cfg, self.nworld, self.device)
         self._buffers = PointBuffer(self.nworld, self.device)
@@ -244,19 +246,32 @@ class PlumeWorld:
             self.drift.step(cfg.control_dt)
         self.puffs.step(cfg.control_dt, self.wind, self.drift.position if moving else None)
         if self._graphs is None and self._use_graph and self._steps > 0:
-            self._graphs = []
-            for lo, hi in self._shares:
-                with wp.ScopedCapture(device=self.device) as capture:
-                    self._fluid_steps(self.wind.worlds(lo, hi))
-                self._graphs.append(capture.graph)
+            self._graphs = self._capture()
         if self._graphs is None:                          # the first step loads the kernels
             self._fluid_steps(self.wind)
         else:                                             # the first share in this thread
-            others = [self._pool.submit(wp.capture_launch, g) for g in self._graphs[1:]]
-            wp.capture_launch(self._graphs[0])
+            graphs = self._graphs[self.wind.parity]
+            others = [self._pool.submit(wp.capture_launch, g) for g in graphs[1:]]
+            wp.capture_launch(graphs[0])
             for done in others:
                 done.result()
+            self.wind.flip(self.cfg.fluid_substeps)       # the buffers the replayed steps swapped
         self._steps += 1
+
+    def _capture(self) -> dict:
+        """The fluid steps of a control step as graphs, one per share of the worlds, for each parity of
+        the wind's double buffer that a control step starts from (both when it flips an odd number of
+        times; nothing is run)."""
+        graphs = {}
+        flips = self.cfg.fluid_substeps if self.wind.double_buffered else 0
+        for _ in range(2 if flips % 2 else 1):
+            graphs[self.wind.parity] = []
+            for lo, hi in self._shares:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._fluid_steps(self.wind.worlds(lo, hi))
+                graphs[self.wind.parity].append(capture.graph)
+            self.wind.flip(flips)
+        return graphs
 
     def _fluid_steps(self, wind: WindField) -> None:
         for _ in range(self.cfg.fluid_substeps):
@@ -318,18 +333,27 @@ class PlumeWorld:
 
 
 class _KeptState:
-    """A copy of what the queries read (wind velocity, puffs, source), taken by step_async()."""
+    """A copy of what the queries read (wind velocity, puffs, source), taken by step_async(). A
+    double-buffered wind field whose control step is one fluid step never writes the velocity it
+    starts from, so that field is kept by reference, without a copy (on a GPU 0.79 MB a world at
+    64x32x32: 6.4 GB of copying a step at 8 192 worlds)."""
 
     PUFF_ARRAYS = ("pos", "age", "active", "mass")
 
     def __init__(self, world: PlumeWorld):
-        self.velocity = wp.empty_like(world.wind.velocity)
+        self._by_reference = world.wind.double_buffered and world.cfg.fluid_substeps == 1
+        self._copy = None if self._by_reference else wp.empty_like(world.wind.velocity)
+        self.velocity = None
         self.puffs = PuffSet(world.cfg, world.nworld, world.device)
         self.source = None
         self.steps = 0
 
     def take(self, world: PlumeWorld) -> None:
-        wp.copy(self.velocity, world.wind.velocity)
+        if self._by_reference:
+            self.velocity = world.wind.velocity
+        else:
+            wp.copy(self._copy, world.wind.velocity)
+            self.velocity = self._copy
         for name in self.PUFF_ARRAYS:
             wp.copy(getattr(self.puffs, name), getattr(world.puffs, name))
         self.source = world.drift.numpy()
