@@ -9,8 +9,10 @@ three differences that change no estimate:
 
 - the hill-climb runs its polish_steps rounds with the worlds at a local maximum masked, where the host
   stops once all worlds are there (a world at its maximum finds the same maximum again);
-- every candidate is scored, repeated positions too (the host's ScoreMemo skips them: on a GPU scoring
-  is cheaper than matching);
+- a repeated position takes the score of its first occurrence in the same set of candidates, or of
+  the previous hill-climb round (or, for the first round, the last stencils); the host's ScoreMemo
+  matches against the previous set only. The positions to score go to a queue (an atomic counter),
+  so that the threads that evaluate the window are all busy;
 - equal scores rank by index (numpy's default argsort leaves their order open).
 
 Candidates are float64, as on the host, and scored in float32 by forward_kernels.window_score: for
@@ -83,19 +85,68 @@ def stencils(centres: wp.array2d(dtype=wp.vec3d), spacing: wp.vec3d, lo: wp.vec3
     cand[w, c] = stencil_point(centres[w, c / 27], c % 27, spacing, lo, hi)
 
 
+@wp.func
+def same_point(a: wp.vec3d, b: wp.vec3d) -> bool:
+    return a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
+
+
+@wp.func
+def first_same(cand: wp.array2d(dtype=wp.vec3d), w: int, h: int) -> int:
+    """The first candidate of world w at the position of candidate h (h itself if none before it)."""
+    for j in range(h):
+        if same_point(cand[w, j], cand[w, h]):
+            return j
+    return h
+
+
 @wp.kernel
-def score_candidates(window: wp.array3d(dtype=float), cand: wp.array2d(dtype=wp.vec3d),
-                     active: wp.array(dtype=int), eps: float, nonnegative: int, m: K.PlumeParams,
-                     score: wp.array2d(dtype=wp.float64)):
-    """Eq. (proj_mle) of the candidates (in float32, as the host hands them to the kernels) of the
-    active worlds; 0 for the others, without evaluating them."""
+def queue_new_points(cand: wp.array2d(dtype=wp.vec3d), active: wp.array(dtype=int),
+                     known: wp.array2d(dtype=wp.vec3d), known_score: wp.array2d(dtype=wp.float64),
+                     queue: wp.array(dtype=int), count: wp.array(dtype=int), score: wp.array2d(dtype=wp.float64)):
+    """Each candidate of the active worlds either takes the score of the same position among the
+    known ones (the previous set scored) or, at its first occurrence, joins the queue (w H + h) to be
+    scored; the others score 0 (fill_repeats copies the repeats' scores after the queue is done)."""
     w, h = wp.tid()
     if active[w] == 0:
         score[w, h] = wp.float64(0.0)
         return
     c = cand[w, h]
+    for j in range(known.shape[1]):
+        if same_point(known[w, j], c):
+            score[w, h] = known_score[w, j]
+            return
+    if first_same(cand, w, h) == h:
+        queue[wp.atomic_add(count, 0, 1)] = w * cand.shape[1] + h
+
+
+@wp.kernel
+def score_queue(window: wp.array3d(dtype=float), cand: wp.array2d(dtype=wp.vec3d), queue: wp.array(dtype=int),
+                count: wp.array(dtype=int), eps: float, nonnegative: int, m: K.PlumeParams,
+                score: wp.array2d(dtype=wp.float64)):
+    """Eq. (proj_mle) of the queued candidates (in float32, as the host hands them to the kernels)."""
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    w = queue[i] / cand.shape[1]
+    h = queue[i] % cand.shape[1]
+    c = cand[w, h]
     theta = wp.vec3(wp.float32(c[0]), wp.float32(c[1]), wp.float32(c[2]))
     score[w, h] = K.window_score(window, w, theta, eps, nonnegative, m)
+
+
+@wp.kernel
+def fill_repeats(cand: wp.array2d(dtype=wp.vec3d), active: wp.array(dtype=int), known: wp.array2d(dtype=wp.vec3d),
+                 score: wp.array2d(dtype=wp.float64)):
+    """A repeated candidate that no known position gave a score takes its first occurrence's."""
+    w, h = wp.tid()
+    if active[w] == 0:
+        return
+    for j in range(known.shape[1]):
+        if same_point(known[w, j], cand[w, h]):
+            return
+    first = first_same(cand, w, h)
+    if first < h:
+        score[w, h] = score[w, first]
 
 
 @wp.kernel
@@ -139,8 +190,14 @@ class DeviceSearch:
             self.grid = wp.array(np.ascontiguousarray(grid), dtype=wp.vec3d, device=dev)
             self.coarse_score = wp.empty((W, len(coarse_grid)), dtype=wp.float64, device=dev)
             self.centres = wp.empty((W, self.k), dtype=wp.vec3d, device=dev)
-            self.cand = wp.empty((W, H), dtype=wp.vec3d, device=dev)
-            self.score = wp.empty((W, H), dtype=wp.float64, device=dev)
+            # two sets of candidates and scores: the hill-climb's round reads the previous one's
+            self.cand = [wp.empty((W, H), dtype=wp.vec3d, device=dev) for _ in range(2)]
+            self.score = [wp.empty((W, H), dtype=wp.float64, device=dev) for _ in range(2)]
+            self.queue = wp.empty(W * H, dtype=int, device=dev)
+            self.count = wp.zeros(1, dtype=int, device=dev)
+            # no known positions: one that equals none (NaN), for the refinement's stencils
+            self.none_known = wp.full((W, 1), wp.vec3d(np.nan, np.nan, np.nan), dtype=wp.vec3d, device=dev)
+            self.no_scores = wp.zeros((W, 1), dtype=wp.float64, device=dev)
             self.best = wp.empty((W, 1), dtype=wp.vec3d, device=dev)
             self.flags = wp.empty(W, dtype=int, device=dev)
 
@@ -152,27 +209,41 @@ class DeviceSearch:
 
     def _run(self, cache: wp.array, rows: np.ndarray, window: wp.array) -> np.ndarray:
         cfg, dev, n = self.cfg, self.device, len(rows)
-        eps, nonneg, m = float(cfg.eps_mle), int(bool(cfg.nonnegative)), self.forward.params
         launch = lambda kernel, dim, *args: wp.launch(kernel, dim=dim, inputs=list(args), device=dev)
         coarse, centres, flags = self.coarse_score[:n], self.centres[:n], self.flags[:n]
-        self.forward.cached_correlation(cache, rows, window, eps, nonneg, out=coarse)
+        self.forward.cached_correlation(cache, rows, window, float(cfg.eps_mle), int(bool(cfg.nonnegative)),
+                                        out=coarse)
         launch(top_of_candidates, n, coarse, self.grid[:n], centres)
         flags.fill_(1)
         spacing = self.coarse_spacing.copy()
         for _ in range(cfg.refine_levels):
             spacing = spacing / 2.0
-            cand, score = self.cand[:n], self.score[:n]
+            cand, score = self.cand[0][:n], self.score[0][:n]
             launch(stencils, cand.shape, centres, wp.vec3d(*spacing), self.lo, self.hi, cand)
-            launch(score_candidates, cand.shape, window, cand, flags, eps, nonneg, m, score)
+            self._score(window, cand, flags, self.none_known[:n], self.no_scores[:n], score)
             launch(top_of_candidates, n, score, cand, centres)
         best = self.best[:n]
         launch(first_centre, n, centres, best)
-        cand, score = self.cand[:n, :27], self.score[:n, :27]
-        for _ in range(cfg.polish_steps):
+        known, known_score = self.cand[0][:n], self.score[0][:n]          # the last stencils
+        for k in range(cfg.polish_steps):
+            cand, score = self.cand[(k + 1) % 2][:n, :27], self.score[(k + 1) % 2][:n, :27]
             launch(stencils, cand.shape, best, wp.vec3d(*spacing), self.lo, self.hi, cand)
-            launch(score_candidates, cand.shape, window, cand, flags, eps, nonneg, m, score)
+            self._score(window, cand, flags, known, known_score, score)
             launch(climb, n, score, cand, flags, best)
+            known, known_score = cand, score
         return best.numpy().reshape(n, 3)
+
+    def _score(self, window, cand, active, known, known_score, score) -> None:
+        """score = Eq. (proj_mle) of the candidates of the active worlds (0 elsewhere), each distinct
+        position not among the known ones evaluated once."""
+        cfg, dev, m = self.cfg, self.device, self.forward.params
+        self.count.zero_()
+        wp.launch(queue_new_points, dim=cand.shape, inputs=[cand, active, known, known_score, self.queue, self.count,
+                                                             score], device=dev)
+        wp.launch(score_queue, dim=cand.shape[0] * cand.shape[1], inputs=[window, cand, self.queue, self.count,
+                                                                          float(cfg.eps_mle), int(bool(cfg.nonnegative)),
+                                                                          m, score], device=dev)
+        wp.launch(fill_repeats, dim=cand.shape, inputs=[cand, active, known, score], device=dev)
 
 
 @wp.kernel
