@@ -40,7 +40,7 @@ from .safety.rcbf import RCBF
 from .sensing import compress, detected, signal
 from .state import build_state
 from .timing import BlockTimer
-from .warp_util import priority_stream, resolve_device
+from .warp_util import priority_stream, resolve_device, upload
 
 METHODS = ("emgr", "emgr-pf-kl", "sac")
 
@@ -200,7 +200,7 @@ class Onboard:
             """C(r; theta) of the worlds rows, each with its filtered wind (over torch tensors on the
             forward model's device if on_device)."""
             if on_device:
-                wind = torch.as_tensor(u_f[rows], device=self.planner.device)
+                wind = upload(u_f[rows], self.planner.device)
                 return lambda points, thetas: self.forward.predict_on_device(points, wind, thetas)
             return lambda points, thetas: self.forward.predict(points, u_f[rows], thetas)
 

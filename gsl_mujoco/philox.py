@@ -13,7 +13,7 @@ import torch
 import warp as wp
 
 from .config import ConfigError
-from .warp_util import resolve_device, torch_stream
+from .warp_util import resolve_device, torch_stream, upload
 
 __all__ = ["philox_words", "world_sequences", "stream_keys", "Streams"]
 
@@ -106,9 +106,11 @@ class Streams:
 
     def reseed(self, rows, seeds) -> None:
         """Restart the streams of worlds rows (n,) from their seeds (n,) (one per world)."""
-        rows = torch.as_tensor(np.asarray(rows, dtype=np.int64), device=self.torch_device)
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         fresh = stream_keys(np.asarray(seeds, dtype=np.int64).reshape(-1), len(rows))
-        self.keys[rows] = torch.as_tensor(self._packed(fresh), device=self.torch_device)
+        packed = upload(np.concatenate([rows, self._packed(fresh)]), self.torch_device)   # one upload
+        rows = packed[:len(rows)]
+        self.keys[rows] = packed[len(rows):]
         self.calls[rows] = 0
 
     @staticmethod
@@ -126,7 +128,7 @@ class Streams:
         if rows is None:                 # every world: no index upload, no gathers
             keys, calls = self.keys, self.calls
         else:
-            rows = torch.as_tensor(rows, dtype=torch.int64, device=self.torch_device)
+            rows = rows if torch.is_tensor(rows) else upload(np.asarray(rows, dtype=np.int64), self.torch_device)
             keys, calls = self.keys[rows].contiguous(), self.calls[rows].contiguous()
         out = torch.empty((len(keys), m), dtype=torch.float64, device=self.torch_device)
         if out.numel():

@@ -95,3 +95,21 @@ def priority_stream(device: str):
             yield
     finally:
         outer.wait_stream(inner)
+
+
+def upload(x, device):
+    """A copy of the numpy array x as a torch tensor on `device` (x may change after). On a GPU Warp
+    copies it on torch's current stream without waiting for the work queued there (the copy is staged
+    at once), where torch's own copy (torch.as_tensor(x, device=...)) synchronises the stream, so that
+    the host would wait for the card's queue at each upload."""
+    import numpy as np
+    import torch
+
+    x = np.ascontiguousarray(x)
+    if torch.device(device).type == "cpu":
+        return torch.from_numpy(x).clone()
+    out = torch.empty(x.shape, dtype=torch.from_numpy(x[:0]).dtype, device=device)
+    if out.numel():
+        wp.copy(wp.from_torch(out.view(-1)), wp.array(x.reshape(-1), device="cpu", copy=False),
+                stream=torch_stream(str(out.device)))
+    return out

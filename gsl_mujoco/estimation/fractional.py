@@ -6,6 +6,7 @@ import torch
 
 from ..config import ConfigError
 from ..config._validate import check_int, check_range
+from ..warp_util import upload
 
 __all__ = ["gl_weights", "FractionalWindFilter", "DeviceFractionalWindFilter"]
 
@@ -100,7 +101,7 @@ class DeviceFractionalWindFilter(FractionalWindFilter):
         """FractionalWindFilter.update on the device."""
         u = self._winds(wind)
         slot, n = self._advance()
-        packed = torch.as_tensor(np.concatenate([u, n[:, None]], axis=1), device=self.device)   # (W,4)
+        packed = upload(np.concatenate([u, n[:, None]], axis=1), self.device)                   # (W,4)
         self._hist[:, slot] = packed[:, :3]
         weights = self._table_t[packed[:, 3].long() - 1]
         newest_first = (slot - self._lags) % self.length

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 
 from ..config.estimation import KLConfig
+from ..warp_util import upload
 from .forward import ForwardModel
 
 __all__ = ["min_max", "kl_mismatch", "window_mismatch"]
@@ -87,7 +88,7 @@ def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) 
         pred = forward.predict(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
         return kl_mismatch(samples["y"], pred, cfg.tau, samples["mask"])
     if torch.is_tensor(samples["y"]):
-        th = torch.as_tensor(theta[:, None, :], device=samples["y"].device)
+        th = upload(theta[:, None, :], samples["y"].device)
         pred = forward.predict_on_device(samples["r"], samples["wind"], th)[:, 0, :]
         return _kl(samples["y"], pred, float(cfg.tau), samples["mask"]).cpu().numpy()
     pred = forward.predict_uploaded(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]

@@ -19,6 +19,7 @@ from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, ParticleFilterConfig
 from ..philox import Streams
+from ..warp_util import upload
 from .forward import ForwardModel, check_bounds, source_bounds
 from .particle_filter import binned_entropy, defensive_counts, update_inputs
 
@@ -136,8 +137,7 @@ class DeviceParticleFilter:
             return np.zeros(0)
         same = self._same_support[rows]
         self._sort(rows[same])
-        index = torch.as_tensor(np.concatenate([rows[same], np.flatnonzero(same), rows[~same], np.flatnonzero(~same)]),
-                                device=self.dev)
+        index = upload(np.concatenate([rows[same], np.flatnonzero(same), rows[~same], np.flatnonzero(~same)]), self.dev)
         k = int(same.sum())
         kept, at_kept, moved, at_moved = index[:k], index[k:2 * k], index[2 * k:rows.size + k], index[rows.size + k:]
         unit = lambda w: w / w.sum(dim=1, keepdim=True)
@@ -155,7 +155,7 @@ class DeviceParticleFilter:
         stale = rows[self._order_stale[rows]]
         if stale.size == 0:
             return
-        index = torch.as_tensor(stale, device=self.dev)
+        index = upload(stale, self.dev)
         z, self._order[index] = torch.sort(self._particles[index], dim=1)
         self._gaps[index] = z[:, 1:] - z[:, :-1]
         self._order_stale[stale] = False
@@ -171,7 +171,7 @@ class DeviceParticleFilter:
         if seeds is not None:
             self.streams.reseed(idx, np.asarray(seeds, dtype=np.int64).reshape(-1)[idx])
         n = self.cfg.particles
-        rows = torch.as_tensor(idx, device=self.dev)
+        rows = upload(idx, self.dev)
         self._particles[rows] = self._particles_before[rows] = self._uniform_in_bounds(idx, n)
         self._weights[rows] = self._weights_before[rows] = 1.0 / n
         self.resampled[idx] = False
@@ -200,8 +200,8 @@ class DeviceParticleFilter:
         idx = np.flatnonzero(mask & np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(wind), axis=1))
         # one upload: both index lists (exact in float64) and the rows' (y, r, wind)
         m, n = masked_idx.size, idx.size
-        packed = torch.as_tensor(np.concatenate([masked_idx, idx, np.concatenate([y[idx, None], r[idx], wind[idx]],
-                                                                                  axis=1).reshape(-1)]), device=self.dev)
+        packed = upload(np.concatenate([masked_idx, idx, np.concatenate([y[idx, None], r[idx], wind[idx]],
+                                                                         axis=1).reshape(-1)]), self.dev)
         index = packed[:m + n].long()
         masked, rows = index[:m], index[m:]
         self._weights_before[masked] = self._weights[masked]
@@ -224,7 +224,7 @@ class DeviceParticleFilter:
     def _resample(self, idx: np.ndarray, anchor=None) -> None:
         """ParticleFilter._resample: systematic resampling with Gaussian jitter, clipped to the bounds,
         then the defensive particles."""
-        rows, cfg = torch.as_tensor(idx, device=self.dev), self.cfg
+        rows, cfg = upload(idx, self.dev), self.cfg
         w, p = self._weights[rows], self._particles[rows]
         self._particles_before[rows] = p
         self._order_stale[idx], self._same_support[idx] = True, False
@@ -248,7 +248,7 @@ class DeviceParticleFilter:
             return
         fresh = self._uniform_in_bounds(idx, n_def)
         if anchor is not None and n_anchor:
-            a = torch.as_tensor(anchor, device=self.dev)
+            a = upload(np.asarray(anchor, dtype=float), self.dev)
             near = a[:, None, :] + cfg.anchor_std * self.streams.normal(idx, 3 * n_anchor).view(len(idx), n_anchor, 3)
             near = torch.maximum(torch.minimum(near, self._hi), self._lo)
             finite = torch.isfinite(a).all(dim=1)[:, None, None]

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..warp_util import upload
+
 __all__ = ["DeviceWindow"]
 
 
@@ -27,7 +29,7 @@ class DeviceWindow:
 
     def reset(self, worlds: np.ndarray) -> None:
         """Zero the worlds' samples, as MLE.reset zeroes the host's."""
-        self._ring[torch.as_tensor(np.asarray(worlds, dtype=np.int64), device=self.device)] = 0.0
+        self._ring[upload(np.asarray(worlds, dtype=np.int64), self.device)] = 0.0
 
     def write(self, rows: np.ndarray, slots: np.ndarray, y: np.ndarray, r: np.ndarray, u: np.ndarray) -> dict:
         """Store sample (y[i], r[i], u[i]) in slot slots[i] of world rows[i], in one upload; -> the
@@ -35,7 +37,7 @@ class DeviceWindow:
         forward model's predict_into."""
         packed = np.concatenate([np.asarray(rows, dtype=float)[:, None], np.asarray(slots, dtype=float)[:, None],
                                  np.asarray(y, dtype=float)[:, None], r, u], axis=1)
-        data = torch.as_tensor(packed, device=self.device)
+        data = upload(packed, self.device)
         index = data[:, :2].to(torch.int64)
         self._ring[index[:, 0], index[:, 1]] = data[:, 2:]
         return {"rows": index[:, 0].to(torch.int32), "slots": index[:, 1].to(torch.int32),
@@ -46,7 +48,7 @@ class DeviceWindow:
         (n, N, 8) float32 (y centred over the filled slots as mle.centred, the 0/1 mask, r, u), slots in
         ring order as MLE._search uploads them."""
         n = len(rows)
-        index = torch.as_tensor(np.concatenate([rows, filled]).astype(np.int64), device=self.device)
+        index = upload(np.concatenate([rows, filled]).astype(np.int64), self.device)
         samples = self._ring[index[:n]]
         mask = (self._cols[None, :] < index[n:, None]).to(torch.float64)
         y = samples[:, :, 0]
@@ -59,7 +61,7 @@ class DeviceWindow:
         count (k,) samples since their reset, as device tensors 'y' (k,n), 'r' and 'wind' (k,n,3) and
         'mask' (k,n) bool; the very values MLE.newest gathers on the host."""
         k, N, n = len(rows), self.window, min(int(n), self.window)
-        index = torch.as_tensor(np.concatenate([rows, count]).astype(np.int64), device=self.device)
+        index = upload(np.concatenate([rows, count]).astype(np.int64), self.device)
         count_t = index[k:]
         filled = count_t.clamp(max=N)
         cols = (filled - n).clamp(min=0)[:, None] + self._cols[None, :n]

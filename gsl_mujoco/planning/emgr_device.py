@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..warp_util import upload
 from .emgr import EMGRPlanner, _offsets, _vectors
 from .sym3 import smallest_eigenvalues
 
@@ -42,7 +43,7 @@ class DeviceEMGRPlanner(EMGRPlanner):
             if g.shape != (n, 3, 3):
                 raise ValueError(f"gramian has shape {g.shape}, expected ({n}, 3, 3)")
             host.append(g.reshape(n, 9))
-        packed = torch.as_tensor(np.concatenate(host, axis=1), dtype=torch.float64, device=self.device)  # one upload
+        packed = upload(np.concatenate(host, axis=1).astype(np.float64), self.device)               # one upload
         r_t, theta_t = packed[:, :3], packed[:, 3:6]
         clip = lambda x: torch.maximum(torch.minimum(x, self._hi_t), self._lo_t)
         cand = clip(r_t[:, None, :] + cfg.step_radius * self._directions)              # (n, M, 3)
