@@ -1,7 +1,8 @@
 """How many window evaluations the MLE's device search (mle_device.py) runs, against the candidates
 it ranks: ``python bench/search_evaluations.py [--worlds 16]`` prints JSON. A survey of test_mle's
 (sources, winds, a lawnmower path), the warp backend on this machine's default device, a search of
-every world every 40 samples; each scoring's queue is counted (DeviceSearch.count after _score)."""
+every world every 40 samples; each scoring goes through the queue of distinct positions
+(queue_above = 0, the CPU's default), whose length is counted (DeviceSearch.count after _score)."""
 import argparse
 import json
 import sys
@@ -27,6 +28,7 @@ def main() -> int:
     args = parser.parse_args()
     src, wind, path = survey(args.worlds, seed=3)
     mle = MLE(MLEConfig(alpha=0.0), PLUME, nworld=args.worlds, forward_cfg=ForwardConfig(backend="warp"))
+    mle._device_search.queue_above = 0
     model, rng, rounds = ForwardModel(PLUME), np.random.default_rng(4), []
     score = mle_device.DeviceSearch._score
 

@@ -216,13 +216,17 @@ def fused_host_search(mle, idx):
     return best
 
 
-def test_device_search_gives_the_estimates_of_the_host_loop():
-    """The warp backend's search as kernels (masked hill-climb rounds, no memo) gives the very
-    estimates of the host loop over the same fused scores, along a survey and for any subset of
-    searching worlds (a world's estimate does not depend on which others search with it)."""
+@pytest.mark.parametrize("queue_above", [0, 6 * 27, 10**9])
+def test_device_search_gives_the_estimates_of_the_host_loop(queue_above):
+    """The warp backend's search as kernels (masked hill-climb rounds) gives the very estimates of the
+    host loop over the same fused scores, along a survey and for any subset of searching worlds (a
+    world's estimate does not depend on which others search with it): with every scoring through the
+    queue of distinct positions (the CPU's default), with the refinement's only, and with none (every
+    candidate scored, as on a card that runs them all at once)."""
     src, wind, path = survey(6, seed=3)
     mle = MLE(MLEConfig(alpha=0.0, window=len(path), polish_steps=12), PLUME, nworld=6,
               forward_cfg=ForwardConfig(backend="warp"))
+    mle._device_search.queue_above = queue_above
     model, rng, checked = ForwardModel(PLUME), np.random.default_rng(4), 0
     for step, r in enumerate(path):
         y = model.at(r[:, None], wind, src)[:, 0] + SensorConfig().bias + 3e-4 * rng.normal(size=len(src))

@@ -9,10 +9,12 @@ three differences that change no estimate:
 
 - the hill-climb runs its polish_steps rounds with the worlds at a local maximum masked, where the host
   stops once all worlds are there (a world at its maximum finds the same maximum again);
-- a repeated position takes the score of its first occurrence in the same set of candidates, or of
-  the previous hill-climb round (or, for the first round, the last stencils); the host's ScoreMemo
-  matches against the previous set only. The positions to score go to a queue (an atomic counter),
-  so that the threads that evaluate the window are all busy;
+- on the CPU, and on a card where the candidates outnumber the threads it runs at once, a repeated
+  position takes the score of its first occurrence in the same set of candidates, or of the previous
+  hill-climb round (or, for the first round, the last stencils), and the positions to score go to a
+  queue (an atomic counter) so that the threads that evaluate the window are all busy; the host's
+  ScoreMemo matches against the previous set only. Where the card runs all candidates at once, every
+  candidate is scored in one launch: the queue would not shorten that launch and costs three more;
 - equal scores rank by index (numpy's default argsort leaves their order open).
 
 Candidates are float64, as on the host, and scored in float32 by forward_kernels.window_score: for
@@ -28,6 +30,7 @@ from . import forward_kernels as K
 __all__ = ["DeviceSearch"]
 
 _CENTRE = 13                                        # the stencil's (0, 0, 0), as mle._CENTRE
+THREADS_PER_SM = 2048                               # resident threads per SM (sm_80, sm_90)
 
 
 @wp.func
@@ -85,6 +88,27 @@ def stencils(centres: wp.array2d(dtype=wp.vec3d), spacing: wp.vec3d, lo: wp.vec3
     cand[w, c] = stencil_point(centres[w, c / 27], c % 27, spacing, lo, hi)
 
 
+@wp.kernel
+def score_candidates(window: wp.array3d(dtype=float), cand: wp.array2d(dtype=wp.vec3d),
+                     active: wp.array(dtype=int), eps: float, nonnegative: int, m: K.PlumeParams,
+                     score: wp.array2d(dtype=wp.float64)):
+    """Eq. (proj_mle) of every candidate of the active worlds (in float32, as the host hands them to
+    the kernels); 0 for the others, without evaluating them."""
+    w, h = wp.tid()
+    if active[w] == 0:
+        score[w, h] = wp.float64(0.0)
+        return
+    score[w, h] = candidate_score(window, cand, w, h, eps, nonnegative, m)
+
+
+@wp.func
+def candidate_score(window: wp.array3d(dtype=float), cand: wp.array2d(dtype=wp.vec3d), w: int, h: int,
+                    eps: float, nonnegative: int, m: K.PlumeParams) -> wp.float64:
+    c = cand[w, h]
+    return K.window_score(window, w, wp.vec3(wp.float32(c[0]), wp.float32(c[1]), wp.float32(c[2])), eps,
+                          nonnegative, m)
+
+
 @wp.func
 def same_point(a: wp.vec3d, b: wp.vec3d) -> bool:
     return a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
@@ -129,9 +153,7 @@ def score_queue(window: wp.array3d(dtype=float), cand: wp.array2d(dtype=wp.vec3d
         return
     w = queue[i] / cand.shape[1]
     h = queue[i] % cand.shape[1]
-    c = cand[w, h]
-    theta = wp.vec3(wp.float32(c[0]), wp.float32(c[1]), wp.float32(c[2]))
-    score[w, h] = K.window_score(window, w, theta, eps, nonnegative, m)
+    score[w, h] = candidate_score(window, cand, w, h, eps, nonnegative, m)
 
 
 @wp.kernel
@@ -200,6 +222,10 @@ class DeviceSearch:
             self.no_scores = wp.zeros((W, 1), dtype=wp.float64, device=dev)
             self.best = wp.empty((W, 1), dtype=wp.vec3d, device=dev)
             self.flags = wp.empty(W, dtype=int, device=dev)
+        # scorings of more candidates than this go through the queue (module doc): all on the CPU,
+        # where evaluations run one after another; on a card, those beyond the threads it holds at once
+        device = wp.get_device(dev)
+        self.queue_above = 0 if device.is_cpu else device.sm_count * THREADS_PER_SM
 
     def run(self, cache: wp.array, rows: np.ndarray, window: wp.array) -> np.ndarray:
         """Estimates (n,3) float64 of the worlds rows (n,) of `cache` (the MLE's coarse predictions
@@ -234,9 +260,13 @@ class DeviceSearch:
         return best.numpy().reshape(n, 3)
 
     def _score(self, window, cand, active, known, known_score, score) -> None:
-        """score = Eq. (proj_mle) of the candidates of the active worlds (0 elsewhere), each distinct
-        position not among the known ones evaluated once."""
+        """score = Eq. (proj_mle) of the candidates of the active worlds (0 elsewhere); beyond
+        queue_above candidates each distinct position not among the known ones is evaluated once."""
         cfg, dev, m = self.cfg, self.device, self.forward.params
+        if cand.shape[0] * cand.shape[1] <= self.queue_above:
+            wp.launch(score_candidates, dim=cand.shape, inputs=[window, cand, active, float(cfg.eps_mle),
+                                                               int(bool(cfg.nonnegative)), m, score], device=dev)
+            return
         self.count.zero_()
         wp.launch(queue_new_points, dim=cand.shape, inputs=[cand, active, known, known_score, self.queue, self.count,
                                                              score], device=dev)
