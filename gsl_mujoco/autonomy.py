@@ -24,7 +24,6 @@ import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
 
 from .config import (ConfigError, EMGRConfig, ForwardConfig, KLConfig, MLEConfig, ParticleFilterConfig,
                      PlumeConfig, RCBFConfig, SearchConfig, SensorConfig, StateConfig, SupervisorConfig)

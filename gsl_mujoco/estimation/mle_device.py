@@ -262,17 +262,15 @@ class DeviceSearch:
     def _score(self, window, cand, active, known, known_score, score) -> None:
         """score = Eq. (proj_mle) of the candidates of the active worlds (0 elsewhere); beyond
         queue_above candidates each distinct position not among the known ones is evaluated once."""
-        cfg, dev, m = self.cfg, self.device, self.forward.params
+        dev, model = self.device, (float(self.cfg.eps_mle), int(bool(self.cfg.nonnegative)), self.forward.params)
         if cand.shape[0] * cand.shape[1] <= self.queue_above:
-            wp.launch(score_candidates, dim=cand.shape, inputs=[window, cand, active, float(cfg.eps_mle),
-                                                               int(bool(cfg.nonnegative)), m, score], device=dev)
+            wp.launch(score_candidates, dim=cand.shape, inputs=[window, cand, active, *model, score], device=dev)
             return
         self.count.zero_()
         wp.launch(queue_new_points, dim=cand.shape, inputs=[cand, active, known, known_score, self.queue, self.count,
                                                              score], device=dev)
-        wp.launch(score_queue, dim=cand.shape[0] * cand.shape[1], inputs=[window, cand, self.queue, self.count,
-                                                                          float(cfg.eps_mle), int(bool(cfg.nonnegative)),
-                                                                          m, score], device=dev)
+        wp.launch(score_queue, dim=cand.shape[0] * cand.shape[1],
+                  inputs=[window, cand, self.queue, self.count, *model, score], device=dev)
         wp.launch(fill_repeats, dim=cand.shape, inputs=[cand, active, known, score], device=dev)
 
 
