@@ -156,7 +156,8 @@ def test_releases_come_from_the_moving_source():
 
 def _start_drift(cfg, seeds, home):
     drift = SourceDrift(cfg, len(seeds))
-    drift.reset(seeds, home, wp.zeros((len(seeds), 1), dtype=wp.vec4), wp.zeros(len(seeds), dtype=wp.int32))
+    drift.reset(seeds, home, wp.zeros((len(seeds), 1), dtype=wp.vec4, device="cpu"),
+                wp.zeros(len(seeds), dtype=wp.int32, device="cpu"))
     return drift
 
 
@@ -183,6 +184,15 @@ def test_drift_stationary_std_and_axes():
     other.step(cfg.control_dt)
     np.testing.assert_array_equal(again.numpy() - home, one)
     assert np.abs(other.numpy() - home - one).max() > 0.01
+
+
+def test_drift_refuses_obstacle_arrays_on_another_device():
+    """Its kernel reads them where it runs (on a CUDA machine wp.zeros without a device is on the card,
+    which a CPU drift would read as host memory)."""
+    elsewhere = type("OnCard", (), {"device": "cuda:0"})()
+    drift = SourceDrift(PlumeConfig(**SMALL, source_drift=True), 2)
+    with pytest.raises(ConfigError, match="obstacles is on device 'cuda:0'; SourceDrift runs on 'cpu'"):
+        drift.reset([1, 2], np.tile([10.0, 16.0, 2.0], (2, 1)), elsewhere, wp.zeros(2, dtype=wp.int32, device="cpu"))
 
 
 def test_drifting_source_stays_in_domain_and_out_of_obstacles():

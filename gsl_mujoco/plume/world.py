@@ -93,7 +93,12 @@ class SourceDrift:
         self._host = None           # position as float64 on the host, until the next step moves it
 
     def reset(self, seeds, sources, obstacles: wp.array, counts: wp.array) -> None:
-        """Start at sources (nworld,3), the OU mean; obstacles/counts are the wind's Warp arrays."""
+        """Start at sources (nworld,3), the OU mean; obstacles/counts are the wind's Warp arrays (on
+        this drift's device: its kernel reads them)."""
+        for name, array in (("obstacles", obstacles), ("counts", counts)):
+            if str(array.device) != self.device:
+                raise ConfigError(f"{name} is on device {str(array.device)!r}; SourceDrift runs on {self.device!r} "
+                                  f"and needs its arrays there")
         self._seeds.assign(derive_seeds(seeds, DRIFT_SEED_SALT))
         src = np.asarray(sources, np.float32).reshape(self.nworld, 3)
         self._home.assign(src)
