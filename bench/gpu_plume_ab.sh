@@ -10,7 +10,9 @@
 #                             session 23, which had them), AB_NEW_EXTRA for this tree only (e.g.
 #                             --sor-solvers 512x8,1024x4)
 #   AB_BENCH=rollout          the closed loop of the paper's setting, estimators on the card, `gsl
-#                             bench rollout --nworld $AB_WORLDS --drones-per-plume $AB_DPP`
+#                             bench rollout --nworld $AB_WORLDS --drones-per-plume $AB_DPP`, with
+#                             AB_COMPARE=16 also batched vs separate stepping of 16 worlds (e.g.
+#                             AB_WORLDS=16 AB_COMPARE=16: the small-batch figures, ~45 s a tree)
 set -u
 OUT=${OUT:-bench/results/gpu}
 export OMP_NUM_THREADS=2
@@ -18,7 +20,7 @@ export OMP_NUM_THREADS=2
 start_log ab.log
 BENCH=${AB_BENCH:-plume}
 if [ "$BENCH" = rollout ]; then
-  ARGS=(bench rollout --device "${AB_DEVICE:-cuda}" --forward-backend warp --steps 20 --warmup 200 --compare 0
+  ARGS=(bench rollout --device "${AB_DEVICE:-cuda}" --forward-backend warp --steps 20 --warmup 200 --compare "${AB_COMPARE:-0}"
         --workers '' --nworld "${AB_WORLDS:-4096}" --drones-per-plume "${AB_DPP:-1}")
 else
   ARGS=(bench plume --device "${AB_DEVICE:-cuda}" --graph-worlds "${AB_WORLDS:-1024}" --repeats 3 ${AB_EXTRA:-})
@@ -40,6 +42,10 @@ for path in sorted(glob.glob(f"{sys.argv[1]}/{sys.argv[2]}_*_*.json")):
     if sys.argv[2] == "rollout":
         rows = [(r["worlds"], round(r["agent_steps_per_s"]), {k: round(v, 2) for k, v in r["ms_per_step"].items()})
                 for r in result["runs"]]
+        compare = result.get("batched_vs_separate")
+        if compare:
+            rows.append(("batched vs separate", round(compare["batched_agent_steps_per_s"]),
+                         round(compare["separate_agent_steps_per_s"]), round(compare["speedup"], 2)))
     else:
         rows = [(r["worlds"], r.get("sor_chunk_worlds"), r.get("sor_streams"), r.get("sor_block_threads"),
                  r.get("sor_cluster_blocks"), round(r["ms_per_step"], 2),
