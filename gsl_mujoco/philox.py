@@ -119,9 +119,12 @@ class Streams:
         return (keys[:, 0].astype(np.uint64) | (keys[:, 1].astype(np.uint64) << np.uint64(32))).view(np.int64)
 
     def uniform(self, rows, m: int) -> torch.Tensor:
+        """(n, m) uniform draws of the worlds rows (indices on the host, or a tensor of them on the
+        device; None: every world)."""
         return self._draw(rows, m, 0)
 
     def normal(self, rows, m: int) -> torch.Tensor:
+        """uniform's standard normal draws."""
         return self._draw(rows, m, 1)
 
     def _draw(self, rows, m: int, normal: int) -> torch.Tensor:

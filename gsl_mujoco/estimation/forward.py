@@ -44,7 +44,7 @@ import warp as wp
 
 from ..config import ConfigError, PlumeConfig
 from ..config.estimation import SOURCE_Z_MAX, ForwardConfig
-from ..warp_util import resolve_device, torch_stream
+from ..warp_util import resolve_device, torch_stream, upload
 from . import forward_kernels as K
 from . import forward_native
 
@@ -179,8 +179,7 @@ class ForwardModel:
         predict_on_device -> C (W,H,N) float64 tensor. Needs the "warp" backend."""
         r, u, th = self._inputs(points, wind, hypotheses)
         n = r.shape[0] * r.shape[1]
-        packed = torch.as_tensor(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]),
-                                 device=self.device)
+        packed = upload(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]), self.device)
         return self.predict_on_device(packed[:n].view(r.shape), packed[n:2 * n].view(r.shape),
                                       packed[2 * n:].view(th.shape))
 

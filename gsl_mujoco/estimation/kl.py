@@ -16,10 +16,9 @@ from .forward import ForwardModel
 __all__ = ["min_max", "kl_mismatch", "window_mismatch"]
 
 
-def _tensor(x, device=None) -> torch.Tensor:
-    """x as a float64 tensor (a view of a float64 numpy array; on `device` if given)."""
-    return torch.as_tensor(np.asarray(x, dtype=float) if not torch.is_tensor(x) else x,
-                           dtype=torch.float64, device=device)
+def _tensor(x) -> torch.Tensor:
+    """x as a float64 tensor (a view of a float64 numpy array)."""
+    return torch.as_tensor(np.asarray(x, dtype=float) if not torch.is_tensor(x) else x, dtype=torch.float64)
 
 
 def _mask(x: torch.Tensor, mask) -> torch.Tensor:
@@ -93,6 +92,6 @@ def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) 
         return _kl(samples["y"], pred, float(cfg.tau), samples["mask"]).cpu().numpy()
     pred = forward.predict_uploaded(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
     k = pred.shape[1]
-    y_and_mask = _tensor(np.concatenate([np.asarray(samples["y"], dtype=float),
-                                         np.asarray(samples["mask"], dtype=bool)], axis=1), forward.device)
+    y_and_mask = upload(np.concatenate([np.asarray(samples["y"], dtype=float),
+                                        np.asarray(samples["mask"], dtype=bool)], axis=1), forward.device)
     return _kl(y_and_mask[:, :k], pred, float(cfg.tau), y_and_mask[:, k:] > 0.5).cpu().numpy()

@@ -172,13 +172,14 @@ class DeviceParticleFilter:
             self.streams.reseed(idx, np.asarray(seeds, dtype=np.int64).reshape(-1)[idx])
         n = self.cfg.particles
         rows = upload(idx, self.dev)
-        self._particles[rows] = self._particles_before[rows] = self._uniform_in_bounds(idx, n)
+        self._particles[rows] = self._particles_before[rows] = self._uniform_in_bounds(rows, n)
         self._weights[rows] = self._weights_before[rows] = 1.0 / n
         self.resampled[idx] = False
         self._order_stale[idx], self._same_support[idx] = True, True
 
-    def _uniform_in_bounds(self, idx, m: int) -> torch.Tensor:
-        return self._lo + (self._hi - self._lo) * self.streams.uniform(idx, 3 * m).view(len(idx), m, 3)
+    def _uniform_in_bounds(self, rows: torch.Tensor, m: int) -> torch.Tensor:
+        """m uniform points in the bounds for each of the worlds rows (already on the device)."""
+        return self._lo + (self._hi - self._lo) * self.streams.uniform(rows, 3 * m).view(len(rows), m, 3)
 
     def log_likelihood(self, y, r, wind, rows) -> torch.Tensor:
         """ln p(y | theta_i) (n,Np) of the worlds `rows` (n,) from y (n,), r (n,3) and wind (n,3), all
@@ -231,9 +232,9 @@ class DeviceParticleFilter:
         est = torch.einsum("wn,wnc->wc", w, p)
         spread = torch.sqrt(torch.einsum("wn,wnc->wc", w, (p - est[:, None, :]) ** 2))
         std = spread.mul(cfg.jitter_scale).clamp(min=cfg.jitter_min)
-        pick = systematic_resample_torch(w, self.streams.uniform(idx, 1)[:, 0])
+        pick = systematic_resample_torch(w, self.streams.uniform(rows, 1)[:, 0])
         new = torch.gather(p, 1, pick[:, :, None].expand_as(p))
-        new = new + self.streams.normal(idx, 3 * cfg.particles).view_as(new) * std[:, None, :]
+        new = new + self.streams.normal(rows, 3 * cfg.particles).view_as(new) * std[:, None, :]
         self._particles[rows] = torch.maximum(torch.minimum(new, self._hi), self._lo)
         self._redraw_defensive(idx, rows, anchor)
         self.resampled[idx] = True
@@ -246,10 +247,10 @@ class DeviceParticleFilter:
         self._weights[rows] = 1.0 / n
         if n_def == 0 or n_def >= n:
             return
-        fresh = self._uniform_in_bounds(idx, n_def)
+        fresh = self._uniform_in_bounds(rows, n_def)
         if anchor is not None and n_anchor:
             a = upload(np.asarray(anchor, dtype=float), self.dev)
-            near = a[:, None, :] + cfg.anchor_std * self.streams.normal(idx, 3 * n_anchor).view(len(idx), n_anchor, 3)
+            near = a[:, None, :] + cfg.anchor_std * self.streams.normal(rows, 3 * n_anchor).view(len(idx), n_anchor, 3)
             near = torch.maximum(torch.minimum(near, self._hi), self._lo)
             finite = torch.isfinite(a).all(dim=1)[:, None, None]
             fresh[:, :n_anchor] = torch.where(finite, near, fresh[:, :n_anchor])
