@@ -226,6 +226,7 @@ class DeviceSearch:
         # where evaluations run one after another; on a card, those beyond the threads it holds at once
         device = wp.get_device(dev)
         self.queue_above = 0 if device.is_cpu else device.sm_count * THREADS_PER_SM
+        self._score_args = (float(cfg.eps_mle), int(bool(cfg.nonnegative)), forward.params)   # eps, nonnegative, model
 
     def run(self, cache: wp.array, rows: np.ndarray, window: wp.array) -> np.ndarray:
         """Estimates (n,3) float64 of the worlds rows (n,) of `cache` (the MLE's coarse predictions
@@ -237,8 +238,7 @@ class DeviceSearch:
         cfg, dev, n = self.cfg, self.device, len(rows)
         launch = lambda kernel, dim, *args: wp.launch(kernel, dim=dim, inputs=list(args), device=dev)
         coarse, centres, flags = self.coarse_score[:n], self.centres[:n], self.flags[:n]
-        self.forward.cached_correlation(cache, rows, window, float(cfg.eps_mle), int(bool(cfg.nonnegative)),
-                                        out=coarse)
+        self.forward.cached_correlation(cache, rows, window, *self._score_args[:2], out=coarse)
         launch(top_of_candidates, n, coarse, self.grid[:n], centres)
         flags.fill_(1)
         spacing = self.coarse_spacing.copy()
@@ -262,7 +262,7 @@ class DeviceSearch:
     def _score(self, window, cand, active, known, known_score, score) -> None:
         """score = Eq. (proj_mle) of the candidates of the active worlds (0 elsewhere); beyond
         queue_above candidates each distinct position not among the known ones is evaluated once."""
-        dev, model = self.device, (float(self.cfg.eps_mle), int(bool(self.cfg.nonnegative)), self.forward.params)
+        dev, model = self.device, self._score_args
         if cand.shape[0] * cand.shape[1] <= self.queue_above:
             wp.launch(score_candidates, dim=cand.shape, inputs=[window, cand, active, *model, score], device=dev)
             return

@@ -221,9 +221,10 @@ class WindField:
                         _ou_noise(cfg.ou_kappa_w, cfg.ou_sigma_w, dt))
         wp.launch(K.ou_mean_wind, dim=self.nworld, inputs=[self._seeds, self._counter, self._target,
                                                            self._mean, decay, noise], device=self.device)
-        if not self._cpu_layout and cfg.viscosity == 0.0:
+        if self.double_buffered:
             # GPU without viscosity: advection and forcing in one pass into the scratch field, and the
-            # projection's correction writes the velocity from it (the same values, one pass less)
+            # projection's correction writes the other velocity buffer from it (the same values, one
+            # pass less)
             wp.launch(self._kernels.advect_force, dim=self._threads(),
                       inputs=[self.velocity, self.solid, self.h, dt, rk2, self._mean, self._shear, self._drag, relax],
                       outputs=[self._scratch], device=self.device)
