@@ -26,6 +26,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worlds", type=int, default=16)
     args = parser.parse_args()
+    if args.worlds < 1:
+        parser.error(f"--worlds {args.worlds}: give at least 1 world")
     src, wind, path = survey(args.worlds, seed=3)
     mle = MLE(MLEConfig(alpha=0.0), PLUME, nworld=args.worlds, forward_cfg=ForwardConfig(backend="warp"))
     mle._device_search.queue_above = 0
