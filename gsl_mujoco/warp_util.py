@@ -98,18 +98,16 @@ def priority_stream(device: str):
 
 
 def upload(x, device):
-    """A copy of the numpy array x as a torch tensor on `device` (x may change after). On a GPU Warp
-    copies it on torch's current stream without waiting for the work queued there (the copy is staged
-    at once), where torch's own copy (torch.as_tensor(x, device=...)) synchronises the stream, so that
-    the host would wait for the card's queue at each upload."""
+    """A copy of the numpy array x as a torch tensor on `device` (x may change after). On a GPU the
+    copy is queued on torch's current stream without waiting for the work queued there: from
+    pageable memory an asynchronous copy stages x at once (torch's non_blocking copy, the
+    cudaMemcpyAsync that Warp's wp.copy makes too, at a third of Warp's host cost), where torch's
+    blocking copy (torch.as_tensor(x, device=...)) synchronises the stream, so that the host would
+    wait for the card's queue at each upload."""
     import numpy as np
     import torch
 
-    x = np.ascontiguousarray(x)
+    host = torch.from_numpy(np.array(x, copy=True, order="C"))
     if torch.device(device).type == "cpu":
-        return torch.from_numpy(x).clone()
-    out = torch.empty(x.shape, dtype=torch.from_numpy(x[:0]).dtype, device=device)
-    if out.numel():
-        wp.copy(wp.from_torch(out.view(-1)), wp.array(x.reshape(-1), device="cpu", copy=False),
-                stream=torch_stream(str(out.device)))
-    return out
+        return host
+    return host.to(device, non_blocking=True)

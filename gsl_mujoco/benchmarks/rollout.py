@@ -3,12 +3,13 @@
 and batched-vs-separate stepping of 16 worlds."""
 from __future__ import annotations
 
+import cProfile
 import gc
 import time
 
 import numpy as np
 
-from ._common import int_list, int_list_or_none, sor_solver
+from ._common import hotspots, int_list, int_list_or_none, sor_solver
 
 NAME = "rollout"
 HELP = "agent steps/s of the batched rollout per nworld and drones_per_plume, block shares, memory"
@@ -117,8 +118,9 @@ def mission_kwargs(args) -> dict:
 def separate_vs_batched(args, n: int) -> dict:
     """n single-world Missions stepped one after another vs one Mission of n worlds, on the same worlds:
     single i replays world i of the batched mission (child i of its SeedSequence) under the same random
-    actions, so both do the same work (scenes, phases, estimator updates). Neither is profiled (the
-    block timer's device syncs would slow the batched one)."""
+    actions, so both do the same work (scenes, phases, estimator updates). Neither runs the block timer
+    (its device syncs would slow the batched one); with --hotspots both run under cProfile and the
+    result lists each one's hotspots (calls per step of the n worlds: what grows with the batch)."""
     from gsl_mujoco.mission import Mission
 
     stage = f"stage{args.stage}"
@@ -130,7 +132,7 @@ def separate_vs_batched(args, n: int) -> dict:
         return [m.step(actions[i:i + 1])[4]["phase"] for i, m in enumerate(singles)]
 
     batched = Mission(stage, nplume=n, seed=0, **kw)
-    rates, tracking = {}, {}
+    rates, tracking, profiles = {}, {}, {}
     for name, step, start in (("separate", separate_step, lambda: [m.reset() for m in singles]),
                               ("batched", lambda a: batched.step(a)[4]["phase"], batched.reset)):
         start()
@@ -138,14 +140,22 @@ def separate_vs_batched(args, n: int) -> dict:
         for _ in range(args.warmup):
             step(rng.uniform(-1, 1, (n, 3)))
         phase1 = 0
+        profile = cProfile.Profile() if args.hotspots else None
         t0 = time.perf_counter()
+        if profile is not None:
+            profile.enable()
         for _ in range(args.steps):
             phase1 += int(np.sum(np.asarray(step(rng.uniform(-1, 1, (n, 3)))).reshape(-1) == 1))
+        if profile is not None:
+            profile.disable()
+            profiles[name] = hotspots(profile, args.steps, args.hotspots)
         rates[name] = args.steps * n / (time.perf_counter() - t0)
         tracking[name] = phase1 / (args.steps * n)
-    return {"worlds": n, "separate_agent_steps_per_s": rates["separate"], "batched_agent_steps_per_s": rates["batched"],
-            "speedup": rates["batched"] / rates["separate"], "target_speedup": 8,
-            "phase1_fraction": tracking}
+    out = {"worlds": n, "separate_agent_steps_per_s": rates["separate"], "batched_agent_steps_per_s": rates["batched"],
+           "speedup": rates["batched"] / rates["separate"], "target_speedup": 8, "phase1_fraction": tracking}
+    if profiles:
+        out["hotspots"] = profiles
+    return out
 
 
 def overlap_comparison(args, n: int, dpp: int, rounds: int = 2) -> dict:

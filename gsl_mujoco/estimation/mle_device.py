@@ -241,19 +241,22 @@ class DeviceSearch:
         self.forward.cached_correlation(cache, rows, window, *self._score_args[:2], out=coarse)
         launch(top_of_candidates, n, coarse, self.grid[:n], centres)
         flags.fill_(1)
+        # the buffers' first n worlds, sliced once (a Warp slice costs more host time than a launch)
+        cand, score, none_known, no_scores = self.cand[0][:n], self.score[0][:n], self.none_known[:n], self.no_scores[:n]
         spacing = self.coarse_spacing.copy()
         for _ in range(cfg.refine_levels):
             spacing = spacing / 2.0
-            cand, score = self.cand[0][:n], self.score[0][:n]
             launch(stencils, cand.shape, centres, wp.vec3d(*spacing), self.lo, self.hi, cand)
-            self._score(window, cand, flags, self.none_known[:n], self.no_scores[:n], score)
+            self._score(window, cand, flags, none_known, no_scores, score)
             launch(top_of_candidates, n, score, cand, centres)
         best = self.best[:n]
         launch(first_centre, n, centres, best)
-        known, known_score = self.cand[0][:n], self.score[0][:n]          # the last stencils
+        known, known_score = cand, score                                    # the last stencils
+        rounds = [(self.cand[j][:n, :27], self.score[j][:n, :27]) for j in (1, 0)]   # one stencil a world
+        step = wp.vec3d(*spacing)
         for k in range(cfg.polish_steps):
-            cand, score = self.cand[(k + 1) % 2][:n, :27], self.score[(k + 1) % 2][:n, :27]
-            launch(stencils, cand.shape, best, wp.vec3d(*spacing), self.lo, self.hi, cand)
+            cand, score = rounds[k % 2]
+            launch(stencils, cand.shape, best, step, self.lo, self.hi, cand)
             self._score(window, cand, flags, known, known_score, score)
             launch(climb, n, score, cand, flags, best)
             known, known_score = cand, score

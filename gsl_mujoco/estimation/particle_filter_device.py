@@ -42,19 +42,20 @@ def merged_w1(x_a: torch.Tensor, w_a: torch.Tensor, x_b: torch.Tensor, w_b: torc
     x_b (n,M,3), w_b (n,M) (weights normalised here) -> (n,): on the merged sorted support,
     sum_i |F_a(z_i) - F_b(z_i)| (z_{i+1} - z_i) (rewards.wasserstein1_weighted); tied points have
     no gap between them, so their order does not matter."""
-    x = torch.cat([x_a, x_b], dim=1)
+    x = torch.cat([x_a, x_b], dim=1).transpose(1, 2)                # (n,3,N+M): each axis' points in a row
     signed = torch.cat([w_a / w_a.sum(dim=1, keepdim=True), -w_b / w_b.sum(dim=1, keepdim=True)], dim=1)
-    z, order = torch.sort(x, dim=1)
-    cdf = torch.cumsum(torch.gather(signed[:, :, None].expand_as(x), 1, order), dim=1)
-    return (cdf[:, :-1].abs() * (z[:, 1:] - z[:, :-1])).sum(dim=(1, 2))
+    z, order = torch.sort(x, dim=2)
+    return sorted_w1(order, z[:, :, 1:] - z[:, :, :-1], signed)
 
 
 def sorted_w1(order: torch.Tensor, gaps: torch.Tensor, signed: torch.Tensor) -> torch.Tensor:
-    """merged_w1 of two weightings of one cloud (n,N,3) from its sort along axis 1, order (n,N,3) and
-    gaps (n,N-1,3) between consecutive sorted coordinates, and the difference of the normalised
-    weights signed (n,N): sum_i |F_a(z_i) - F_b(z_i)| (z_{i+1} - z_i) (rewards.sorted_w1_sum)."""
-    cdf = torch.cumsum(torch.gather(signed[:, :, None].expand_as(order), 1, order), dim=1)
-    return (cdf[:, :-1].abs() * gaps).sum(dim=(1, 2))
+    """merged_w1 of two weightings of one cloud from its sort along each axis, order (n,3,N) and gaps
+    (n,3,N-1) between consecutive sorted coordinates, and the difference of the normalised weights
+    signed (n,N): sum_i |F_a(z_i) - F_b(z_i)| (z_{i+1} - z_i) (rewards.sorted_w1_sum). The axes are
+    rows, so that the CDF is a scan along the innermost dimension (a strided scan is several times
+    slower on a card)."""
+    cdf = torch.cumsum(torch.gather(signed[:, None, :].expand_as(order), 2, order), dim=2)
+    return (cdf[:, :, :-1].abs() * gaps).sum(dim=(1, 2))
 
 
 class DeviceParticleFilter:
@@ -79,11 +80,11 @@ class DeviceParticleFilter:
         self._particles, self._weights = torch.zeros((W, n, 3), **f64), torch.full((W, n), 1.0 / n, **f64)
         self._particles_before, self._weights_before = torch.zeros((W, n, 3), **f64), torch.zeros((W, n), **f64)
         self.resampled = np.zeros(W, dtype=bool)
-        # the particles' sort along each axis (order, gaps) for posterior_shift, until they move; and
-        # whether a world's particles are those of its posterior before (then _particles_before is
-        # stale: it is written only where the particles move, at a resampling)
-        self._order = torch.zeros((W, n, 3), dtype=torch.int64, device=self.dev)
-        self._gaps = torch.zeros((W, n - 1, 3), **f64)
+        # the particles' sort along each axis (order, gaps: axes as rows) for posterior_shift, until they
+        # move; and whether a world's particles are those of its posterior before (then _particles_before
+        # is stale: it is written only where the particles move, at a resampling)
+        self._order = torch.zeros((W, 3, n), dtype=torch.int64, device=self.dev)
+        self._gaps = torch.zeros((W, 3, n - 1), **f64)
         self._order_stale = np.ones(W, dtype=bool)
         self._same_support = np.ones(W, dtype=bool)
         self._moments = None             # estimate and entropy on the host, until the ensembles change
@@ -156,8 +157,8 @@ class DeviceParticleFilter:
         if stale.size == 0:
             return
         index = upload(stale, self.dev)
-        z, self._order[index] = torch.sort(self._particles[index], dim=1)
-        self._gaps[index] = z[:, 1:] - z[:, :-1]
+        z, self._order[index] = torch.sort(self._particles[index].transpose(1, 2), dim=2)
+        self._gaps[index] = z[:, :, 1:] - z[:, :, :-1]
         self._order_stale[stale] = False
 
     # --- updates ---
