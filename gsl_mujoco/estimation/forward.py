@@ -209,7 +209,7 @@ class ForwardModel:
                     todo=None) -> np.ndarray:
         """Eq. (proj_mle) of hypotheses (W,H,3) against an upload_window() -> (W,H) float64: the same
         score as mle.projected_correlation(Y, self.predict(points, wind, hypotheses), ...), without
-        the (W,H,N) predictions (each thread sums its hypothesis over the window), with one transfer
+        the (W,H,N) predictions (a block of threads sums each hypothesis over the window), with one transfer
         each way per call. todo (W,H) bool, optional: only those hypotheses are evaluated, the others
         score 0. The host's handle on the kernel that the device search (mle_device.py) runs: a
         search loop over these scores is what that search is tested against."""
@@ -222,9 +222,9 @@ class ForwardModel:
         packed = np.concatenate([th, todo[..., None].astype(np.float32)], axis=2)
         with self.scope():
             score = wp.empty(th.shape[:2], dtype=wp.float64, device=self.device)
-            wp.launch(K.correlation, dim=score.shape,
-                      inputs=[window, wp.array(packed, dtype=float, device=self.device), float(eps_mle),
-                              int(bool(nonnegative)), self.params], outputs=[score], device=self.device)
+            wp.launch_tiled(K.correlation, dim=score.shape, block_dim=K.score_lanes(self.device),
+                            inputs=[window, wp.array(packed, dtype=float, device=self.device), float(eps_mle),
+                                    int(bool(nonnegative)), self.params], outputs=[score], device=self.device)
             return score.numpy()
 
     def cache(self, shape: tuple) -> wp.array:

@@ -5,7 +5,8 @@ no temporaries and runs on the CPU or, next to the plume, on a GPU:
 
 ``predict``      C (W,H,P) for H hypotheses at P points per world (the PF, KL, Gramians, planner).
 ``correlation``  the score of Eq. (proj_mle) for H hypotheses against a window of N samples per world,
-                 fusing the model with the three sums Y.a, 1.a and a.a (no (W,H,N) array at all).
+                 fusing the model with the three sums Y.a, 1.a and a.a (no (W,H,N) array at all);
+                 a block of threads shares a hypothesis's samples (launch_tiled, score_lanes).
 ``predict_into``, ``cached_correlation``  the same for a device-resident cache of predictions (the
                  MLE's coarse grid): one column per new sample, and the scores from the cache.
 """
@@ -16,6 +17,17 @@ import math
 import warp as wp
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
+
+# Lanes (threads of a block) that share one hypothesis's window in the scores of Eq. (proj_mle) on a
+# card (ours: one warp; a window of 200 samples is then ~7 samples a lane, where one thread summing
+# them all made a small search wait for its longest thread). The CPU runs one lane (score_lanes).
+SCORE_LANES = 32
+
+
+def score_lanes(device) -> int:
+    """The block_dim of the score and ranking kernels on `device`: SCORE_LANES on a card, 1 on the
+    CPU, whose emulated lanes would only add work (one lane sums the samples in order)."""
+    return 1 if wp.get_device(device).is_cpu else SCORE_LANES
 
 # Abramowitz & Stegun 7.1.26, as forward.erf (absolute error < 1.5e-7).
 _P = wp.constant(0.3275911)
@@ -171,27 +183,33 @@ def cached_correlation(cache: wp.array3d(dtype=float), rows: wp.array(dtype=int)
 
 @wp.func
 def window_score(window: wp.array3d(dtype=float), w: int, theta: wp.vec3, eps: float, nonnegative: int,
-                 m: PlumeParams) -> wp.float64:
+                 m: PlumeParams, lane: int) -> wp.float64:
     """Eq. (proj_mle) of the hypothesis theta against window w: (yc.a)^2 / (a.a - (1.a)^2 / n + eps) over
     the n window samples of weight 1; sums in float64. window[w, j] = (yc, weight, r, u): the centred
-    observation (0 where weight 0), the weight (0 or 1), the sample's position and wind."""
+    observation (0 where weight 0), the weight (0 or 1), the sample's position and wind. A block of
+    lanes shares the hypothesis (launch_tiled with score_lanes): lane k sums the samples k, k + lanes,
+    ... and the block adds the lanes' sums; every lane of the block must call it, and each gets the
+    score."""
     sums = wp.vec4d()
-    for j in range(window.shape[1]):
+    for j in range(lane, window.shape[1], wp.block_dim()):
         if window[w, j, 1] > 0.0:
             r = wp.vec3(window[w, j, 2], window[w, j, 3], window[w, j, 4])
             u = wp.vec3(window[w, j, 5], window[w, j, 6], window[w, j, 7])
             sums = add_sample(sums, window[w, j, 0], concentration(r, u, theta, m))
-    return projected_score(sums, eps, nonnegative)
+    total = wp.tile_sum(wp.tile(sums), axis=1)
+    return projected_score(wp.vec4d(total[0], total[1], total[2], total[3]), eps, nonnegative)
 
 
 @wp.kernel
 def correlation(window: wp.array3d(dtype=float), hypotheses: wp.array3d(dtype=float), eps: float,
                 nonnegative: int, m: PlumeParams, score: wp.array2d(dtype=wp.float64)):
-    """window_score of hypothesis h of world w; hypotheses[w, h] = (theta, todo): hypotheses with
-    todo 0 score 0 without being evaluated."""
-    w, h = wp.tid()
+    """window_score of hypothesis h of world w, a block of lanes each (launch_tiled over (W, H));
+    hypotheses[w, h] = (theta, todo): hypotheses with todo 0 score 0 without being evaluated."""
+    w, h, lane = wp.tid()
     if hypotheses[w, h, 3] == 0.0:
         score[w, h] = wp.float64(0.0)
         return
     theta = wp.vec3(hypotheses[w, h, 0], hypotheses[w, h, 1], hypotheses[w, h, 2])
-    score[w, h] = window_score(window, w, theta, eps, nonnegative, m)
+    value = window_score(window, w, theta, eps, nonnegative, m, lane)
+    if lane == 0:
+        score[w, h] = value

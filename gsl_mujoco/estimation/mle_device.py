@@ -9,8 +9,9 @@ three differences that change no estimate:
 
 - the hill-climb runs its polish_steps rounds with the worlds at a local maximum masked, where the host
   stops once all worlds are there (a world at its maximum finds the same maximum again);
-- on the CPU, and on a card where the candidates outnumber the threads it runs at once, a repeated
-  position takes the score of its first occurrence in the same set of candidates, or of the previous
+- on the CPU, and on a card where the candidates' lanes (forward_kernels.score_lanes threads a
+  candidate) outnumber the threads it runs at once, a repeated position takes the score of its
+  first occurrence in the same set of candidates, or of the previous
   hill-climb round (or, for the first round, the last stencils), and the positions to score go to a
   queue (an atomic counter) so that the threads that evaluate the window are all busy; the host's
   ScoreMemo matches against the previous set only. Where the card runs all candidates at once, every
@@ -53,31 +54,34 @@ def rank_key(x: wp.float64) -> wp.float64:
 
 
 @wp.func
-def next_best(score: wp.array2d(dtype=wp.float64), w: int, after_key: wp.float64, after: int) -> int:
-    """The best hypothesis of world w that ranks below hypothesis `after` (key after_key; after < 0: the
-    best of all), by score descending, then index ascending."""
-    pick = int(-1)
-    pick_key = wp.float64(0.0)
-    for h in range(score.shape[1]):
-        key = rank_key(score[w, h])
-        if after < 0 or key < after_key or (key == after_key and h > after):
-            if pick < 0 or key > pick_key:
-                pick = h
-                pick_key = key
-    return pick
+def better(a: wp.vec2d, b: wp.vec2d) -> wp.vec2d:
+    """Of two (rank key, index) pairs the one that ranks first: the higher key, then the lower index
+    (an index of -1 marks none)."""
+    if b[1] < wp.float64(0.0):
+        return a
+    if a[1] < wp.float64(0.0) or b[0] > a[0] or (b[0] == a[0] and b[1] < a[1]):
+        return b
+    return a
 
 
 @wp.kernel
 def top_of_candidates(score: wp.array2d(dtype=wp.float64), cand: wp.array2d(dtype=wp.vec3d),
                       centres: wp.array2d(dtype=wp.vec3d)):
-    """centres[w] = the centres.shape[1] best of world w's candidates, best first."""
-    w = wp.tid()
-    h = int(-1)
-    key = wp.float64(0.0)
+    """centres[w] = the centres.shape[1] best of world w's candidates, best first (score descending,
+    then index ascending; NaN as -inf): a block of lanes a world (launch_tiled, score_lanes), each
+    lane scanning every block_dim-th candidate for the best below the previous pick, the block taking
+    the best of its lanes."""
+    w, lane = wp.tid()
+    after = wp.vec2d(wp.float64(0.0), wp.float64(-1.0))                # none picked yet
     for j in range(centres.shape[1]):
-        h = next_best(score, w, key, h)
-        key = rank_key(score[w, h])
-        centres[w, j] = cand[w, h]
+        mine = wp.vec2d(wp.float64(0.0), wp.float64(-1.0))
+        for h in range(lane, score.shape[1], wp.block_dim()):
+            here = wp.vec2d(rank_key(score[w, h]), wp.float64(h))
+            if after[1] < wp.float64(0.0) or here[0] < after[0] or (here[0] == after[0] and here[1] > after[1]):
+                mine = better(mine, here)                                  # ranks below the previous pick
+        after = wp.tile_reduce(better, wp.tile(mine, preserve_type=True))[0]
+        if lane == 0:
+            centres[w, j] = cand[w, int(after[1])]
 
 
 @wp.kernel
@@ -93,20 +97,22 @@ def score_candidates(window: wp.array3d(dtype=float), cand: wp.array2d(dtype=wp.
                      active: wp.array(dtype=int), eps: float, nonnegative: int, m: K.PlumeParams,
                      score: wp.array2d(dtype=wp.float64)):
     """Eq. (proj_mle) of every candidate of the active worlds (in float32, as the host hands them to
-    the kernels); 0 for the others, without evaluating them."""
-    w, h = wp.tid()
+    the kernels; a block of lanes a candidate, launch_tiled); 0 for the others, without evaluating them."""
+    w, h, lane = wp.tid()
     if active[w] == 0:
         score[w, h] = wp.float64(0.0)
         return
-    score[w, h] = candidate_score(window, cand, w, h, eps, nonnegative, m)
+    value = candidate_score(window, cand, w, h, eps, nonnegative, m, lane)
+    if lane == 0:
+        score[w, h] = value
 
 
 @wp.func
 def candidate_score(window: wp.array3d(dtype=float), cand: wp.array2d(dtype=wp.vec3d), w: int, h: int,
-                    eps: float, nonnegative: int, m: K.PlumeParams) -> wp.float64:
+                    eps: float, nonnegative: int, m: K.PlumeParams, lane: int) -> wp.float64:
     c = cand[w, h]
     return K.window_score(window, w, wp.vec3(wp.float32(c[0]), wp.float32(c[1]), wp.float32(c[2])), eps,
-                          nonnegative, m)
+                          nonnegative, m, lane)
 
 
 @wp.func
@@ -147,13 +153,16 @@ def queue_new_points(cand: wp.array2d(dtype=wp.vec3d), active: wp.array(dtype=in
 def score_queue(window: wp.array3d(dtype=float), cand: wp.array2d(dtype=wp.vec3d), queue: wp.array(dtype=int),
                 count: wp.array(dtype=int), eps: float, nonnegative: int, m: K.PlumeParams,
                 score: wp.array2d(dtype=wp.float64)):
-    """Eq. (proj_mle) of the queued candidates (in float32, as the host hands them to the kernels)."""
-    i = wp.tid()
+    """Eq. (proj_mle) of the queued candidates (in float32, as the host hands them to the kernels; a
+    block of lanes a queue slot, launch_tiled)."""
+    i, lane = wp.tid()
     if i >= count[0]:
         return
     w = queue[i] / cand.shape[1]
     h = queue[i] % cand.shape[1]
-    score[w, h] = candidate_score(window, cand, w, h, eps, nonnegative, m)
+    value = candidate_score(window, cand, w, h, eps, nonnegative, m, lane)
+    if lane == 0:
+        score[w, h] = value
 
 
 @wp.kernel
@@ -223,9 +232,11 @@ class DeviceSearch:
             self.best = wp.empty((W, 1), dtype=wp.vec3d, device=dev)
             self.flags = wp.empty(W, dtype=int, device=dev)
         # scorings of more candidates than this go through the queue (module doc): all on the CPU,
-        # where evaluations run one after another; on a card, those beyond the threads it holds at once
+        # where evaluations run one after another; on a card, those whose lanes exceed the threads it
+        # holds at once
         device = wp.get_device(dev)
-        self.queue_above = 0 if device.is_cpu else device.sm_count * THREADS_PER_SM
+        self.lanes = K.score_lanes(dev)
+        self.queue_above = 0 if device.is_cpu else device.sm_count * THREADS_PER_SM // self.lanes
         self._score_args = (float(cfg.eps_mle), int(bool(cfg.nonnegative)), forward.params)   # eps, nonnegative, model
 
     def run(self, cache: wp.array, rows: np.ndarray, window: wp.array) -> np.ndarray:
@@ -239,7 +250,9 @@ class DeviceSearch:
         launch = lambda kernel, dim, *args: wp.launch(kernel, dim=dim, inputs=list(args), device=dev)
         coarse, centres, flags = self.coarse_score[:n], self.centres[:n], self.flags[:n]
         self.forward.cached_correlation(cache, rows, window, *self._score_args[:2], out=coarse)
-        launch(top_of_candidates, n, coarse, self.grid[:n], centres)
+        top = lambda score, cand: wp.launch_tiled(top_of_candidates, dim=n, inputs=[score, cand, centres],
+                                                  block_dim=self.lanes, device=dev)
+        top(coarse, self.grid[:n])
         flags.fill_(1)
         # the buffers' first n worlds, sliced once (a Warp slice costs more host time than a launch)
         cand, score, none_known, no_scores = self.cand[0][:n], self.score[0][:n], self.none_known[:n], self.no_scores[:n]
@@ -248,7 +261,7 @@ class DeviceSearch:
             spacing = spacing / 2.0
             launch(stencils, cand.shape, centres, wp.vec3d(*spacing), self.lo, self.hi, cand)
             self._score(window, cand, flags, none_known, no_scores, score)
-            launch(top_of_candidates, n, score, cand, centres)
+            top(score, cand)
         best = self.best[:n]
         launch(first_centre, n, centres, best)
         known, known_score = cand, score                                    # the last stencils
@@ -267,13 +280,14 @@ class DeviceSearch:
         queue_above candidates each distinct position not among the known ones is evaluated once."""
         dev, model = self.device, self._score_args
         if cand.shape[0] * cand.shape[1] <= self.queue_above:
-            wp.launch(score_candidates, dim=cand.shape, inputs=[window, cand, active, *model, score], device=dev)
+            wp.launch_tiled(score_candidates, dim=cand.shape, inputs=[window, cand, active, *model, score],
+                            block_dim=self.lanes, device=dev)
             return
         self.count.zero_()
         wp.launch(queue_new_points, dim=cand.shape, inputs=[cand, active, known, known_score, self.queue, self.count,
                                                              score], device=dev)
-        wp.launch(score_queue, dim=cand.shape[0] * cand.shape[1],
-                  inputs=[window, cand, self.queue, self.count, *model, score], device=dev)
+        wp.launch_tiled(score_queue, dim=cand.shape[0] * cand.shape[1], block_dim=self.lanes,
+                        inputs=[window, cand, self.queue, self.count, *model, score], device=dev)
         wp.launch(fill_repeats, dim=cand.shape, inputs=[cand, active, known, score], device=dev)
 
 
