@@ -216,16 +216,19 @@ def fused_host_search(mle, idx):
     return best
 
 
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(
+    not wp.is_cuda_available(), reason="no CUDA device"))])
 @pytest.mark.parametrize("queue_above", [0, 6 * 27, 10**9])
-def test_device_search_gives_the_estimates_of_the_host_loop(queue_above):
+def test_device_search_gives_the_estimates_of_the_host_loop(queue_above, device):
     """The warp backend's search as kernels (masked hill-climb rounds) gives the very estimates of the
     host loop over the same fused scores, along a survey and for any subset of searching worlds (a
     world's estimate does not depend on which others search with it): with every scoring through the
     queue of distinct positions (the CPU's default), with the refinement's only, and with none (every
-    candidate scored, as on a card that runs them all at once)."""
+    candidate scored, as on a card that runs them all at once); on a card with its lanes a candidate
+    (forward_kernels.SCORE_LANES), in both the search and the host loop's scores."""
     src, wind, path = survey(6, seed=3)
     mle = MLE(MLEConfig(alpha=0.0, window=len(path), polish_steps=12), PLUME, nworld=6,
-              forward_cfg=ForwardConfig(backend="warp"))
+              forward_cfg=ForwardConfig(backend="warp"), device=device)
     mle._device_search.queue_above = queue_above
     model, rng, checked = ForwardModel(PLUME), np.random.default_rng(4), 0
     for step, r in enumerate(path):
