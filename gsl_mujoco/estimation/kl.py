@@ -1,79 +1,149 @@
 """KL-divergence model-mismatch detector, Eqs. (softmax_kl, kl_mismatch) (paper III-A-3).
 
-The arithmetic is torch's, in float64, on the device its inputs live on: with the forward model's
-"warp" backend on a GPU the window's samples (MLE.newest_on_device) and predictions stay on the card
-and only the scores (W,) come back; elsewhere the host's numpy buffers are viewed as CPU tensors without a copy.
+The arithmetic is one Warp kernel, a thread per world's buffer of N_b samples, in float64, on the
+device its inputs live on: with the forward model's "warp" backend on a GPU the window's samples
+(MLE.newest_on_device) and predictions stay on the card and only the scores (W,) come back (one launch
+where torch's operations took ~50 a check); host arrays go to a CPU launch.
 """
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import torch
+import warp as wp
 
 from ..config.estimation import KLConfig
-from ..warp_util import upload
+from ..warp_util import init_warp, torch_stream, upload
 from .forward import ForwardModel
 
 __all__ = ["min_max", "kl_mismatch", "window_mismatch"]
 
-
-def _tensor(x) -> torch.Tensor:
-    """x as a float64 tensor (a view of a float64 numpy array)."""
-    return torch.as_tensor(np.asarray(x, dtype=float) if not torch.is_tensor(x) else x, dtype=torch.float64)
+init_warp()
+wp.set_module_options({"enable_backward": False})
 
 
-def _mask(x: torch.Tensor, mask) -> torch.Tensor:
-    if mask is None:
-        return torch.ones(x.shape, dtype=torch.bool, device=x.device)
-    m = torch.as_tensor(np.asarray(mask, dtype=bool) if not torch.is_tensor(mask) else mask, device=x.device)
-    if m.shape != x.shape:
-        raise ValueError(f"mask {tuple(m.shape)} must match the buffers {tuple(x.shape)}")
-    return m.to(torch.bool)
-
-
-def _min_max(x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
-    """(x - min) / (max - min) per row over the entries where m; constant or empty rows and the
-    entries outside m -> 0."""
-    lo = torch.where(m, x, torch.inf).amin(dim=1, keepdim=True)
-    hi = torch.where(m, x, -torch.inf).amax(dim=1, keepdim=True)
+@wp.func
+def row_range(x: wp.array2d(dtype=wp.float64), m: wp.array2d(dtype=wp.bool), w: int) -> wp.vec2d:
+    """(min, max - min) of row w over the entries where m; (0, 0) for a constant, empty or non-finite
+    row, whose entries then all scale to 0."""
+    lo = wp.float64(wp.inf)
+    hi = wp.float64(-wp.inf)
+    bad = bool(False)
+    for j in range(x.shape[1]):
+        if m[w, j]:
+            bad = bad or wp.isnan(x[w, j])
+            lo = wp.min(lo, x[w, j])
+            hi = wp.max(hi, x[w, j])
     span = hi - lo
-    good = torch.isfinite(span) & (span > 0)
-    out = (x - torch.where(good, lo, 0.0)) / torch.where(good, span, 1.0)
-    return torch.where(m & good, out, 0.0)
+    if bad or not wp.isfinite(span) or span <= wp.float64(0.0):
+        return wp.vec2d(wp.float64(0.0), wp.float64(0.0))
+    return wp.vec2d(lo, span)
 
 
-def _log_softmax(c: torch.Tensor, tau: float, m: torch.Tensor) -> torch.Tensor:
-    """log softmax(c / tau) over the entries where m (Eq. softmax_kl); empty rows give NaN (masked later)."""
-    z = torch.where(m, c / tau, -torch.inf)
-    top = z.amax(dim=1, keepdim=True)
-    z = z - torch.where(torch.isfinite(top), top, 0.0)
-    return z - torch.log(torch.where(m, torch.exp(z), 0.0).sum(dim=1, keepdim=True))
+@wp.func
+def scaled(x: wp.float64, r: wp.vec2d) -> wp.float64:
+    """(x - min) / (max - min) with the row's range r (0 where the row has none)."""
+    if r[1] == wp.float64(0.0):
+        return wp.float64(0.0)
+    return (x - r[0]) / r[1]
 
 
-def _kl(obs: torch.Tensor, pred: torch.Tensor, tau: float, m: torch.Tensor) -> torch.Tensor:
-    log_q = _log_softmax(_min_max(obs, m), tau, m)
-    log_p = _log_softmax(_min_max(pred, m), tau, m)
-    terms = torch.where(m, torch.exp(log_q) * (log_q - log_p), 0.0)
-    return terms.sum(dim=1).clamp_min(0.0)                              # >= 0 up to round-off
+@wp.func
+def log_normaliser(x: wp.array2d(dtype=wp.float64), m: wp.array2d(dtype=wp.bool), w: int, r: wp.vec2d,
+                   tau: wp.float64) -> wp.vec2d:
+    """(top, log sum exp(z - top)) of z = scaled(x) / tau over the entries where m: log softmax(z)_j =
+    z_j - top - log sum (Eq. softmax_kl)."""
+    top = wp.float64(-wp.inf)
+    for j in range(x.shape[1]):
+        if m[w, j]:
+            top = wp.max(top, scaled(x[w, j], r) / tau)
+    total = wp.float64(0.0)
+    for j in range(x.shape[1]):
+        if m[w, j]:
+            total += wp.exp(scaled(x[w, j], r) / tau - top)
+    return wp.vec2d(top, wp.log(total))
+
+
+@wp.kernel
+def mismatch_rows(obs: wp.array2d(dtype=wp.float64), pred: wp.array2d(dtype=wp.float64),
+                  m: wp.array2d(dtype=wp.bool), tau: wp.float64, out: wp.array(dtype=wp.float64)):
+    """out[w] = D_KL(q || p) of Eq. (kl_mismatch) over the entries of row w where m, q and p the softmax
+    of the min-max scaled obs and pred at temperature tau (0 for an empty row, >= 0 up to round-off)."""
+    w = wp.tid()
+    rq, rp = row_range(obs, m, w), row_range(pred, m, w)
+    nq, np_ = log_normaliser(obs, m, w, rq, tau), log_normaliser(pred, m, w, rp, tau)
+    total = wp.float64(0.0)
+    for j in range(obs.shape[1]):
+        if m[w, j]:
+            log_q = scaled(obs[w, j], rq) / tau - nq[0] - nq[1]
+            log_p = scaled(pred[w, j], rp) / tau - np_[0] - np_[1]
+            total += wp.exp(log_q) * (log_q - log_p)
+    out[w] = wp.max(total, wp.float64(0.0))
+
+
+@wp.kernel
+def min_max_rows(x: wp.array2d(dtype=wp.float64), m: wp.array2d(dtype=wp.bool), out: wp.array2d(dtype=wp.float64)):
+    """out = (x - min) / (max - min) per row over the entries where m, 0 elsewhere and on rows without
+    a range."""
+    w = wp.tid()
+    r = row_range(x, m, w)
+    for j in range(x.shape[1]):
+        out[w, j] = wp.float64(0.0)
+        if m[w, j]:
+            out[w, j] = scaled(x[w, j], r)
+
+
+def _rows(x, name: str, shape=None):
+    """x (W,Nb) as a float64 Warp array: a view of a device tensor, else a CPU array of the values."""
+    if torch.is_tensor(x):
+        return wp.from_torch(x.to(torch.float64))
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or (shape is not None and x.shape != shape):
+        raise ValueError(f"{name} {x.shape} must be (W, Nb)" + (f" like the buffers {shape}" if shape else ""))
+    return wp.array(np.ascontiguousarray(x), dtype=wp.float64, device="cpu")
+
+
+def _mask(mask, shape: tuple, device) -> wp.array:
+    if mask is None:
+        return wp.full(shape, True, dtype=wp.bool, device=device)
+    if torch.is_tensor(mask):
+        return wp.from_torch(mask.to(torch.bool))
+    m = np.asarray(mask, dtype=bool)
+    if m.shape != shape:
+        raise ValueError(f"mask {m.shape} must match the buffers {shape}")
+    return wp.array(m, dtype=wp.bool, device=device)
+
+
+def _launch(kernel, out, *args) -> np.ndarray:
+    """kernel over the rows of args[0] on its device -> out on the host; on a GPU in order with the
+    work on torch's current stream (the launch and the copy back)."""
+    device = args[0].device
+    stream = wp.ScopedStream(torch_stream(str(device)), sync_enter=False) if device.is_cuda else contextlib.nullcontext()
+    with stream:
+        wp.launch(kernel, dim=args[0].shape[0], inputs=list(args), outputs=[out], device=device)
+        return out.numpy()
 
 
 def min_max(x, mask=None) -> np.ndarray:
     """(x - min) / (max - min) per world over the masked entries of x (W,Nb); constant rows -> 0.
     Masked-out entries are returned as 0."""
-    x = _tensor(x)
-    if x.dim() != 2:
-        raise ValueError(f"x {tuple(x.shape)} must be (W, Nb)")
-    return _min_max(x, _mask(x, mask)).numpy()
+    x = _rows(x, "x")
+    out = wp.empty(x.shape, dtype=wp.float64, device=x.device)
+    return _launch(min_max_rows, out, x, _mask(mask, x.shape, x.device))
 
 
 def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
     """D_KL(q || p) (W,) of Eq. (kl_mismatch), q = softmax(min_max(obs) / tau), p likewise from pred
     (Eq. (softmax_kl)), over the masked entries of the buffers obs, pred (W,Nb). 0 for an empty row."""
-    obs, pred = _tensor(obs), _tensor(pred)
-    if obs.shape != pred.shape or obs.dim() != 2:
-        raise ValueError(f"obs {tuple(obs.shape)} and pred {tuple(pred.shape)} must both be (W, Nb)")
+    obs = _rows(obs, "obs")
+    pred = _rows(pred, "pred", obs.shape)
+    if pred.shape != obs.shape:
+        raise ValueError(f"obs {obs.shape} and pred {pred.shape} must both be (W, Nb)")
     if not tau > 0:
         raise ValueError(f"tau = {tau!r} must be > 0")
-    return _kl(obs, pred, float(tau), _mask(obs, mask)).numpy()
+    out = wp.empty(obs.shape[0], dtype=wp.float64, device=obs.device)
+    return _launch(mismatch_rows, out, obs, pred, _mask(mask, obs.shape, obs.device), wp.float64(tau))
 
 
 def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) -> np.ndarray:
@@ -89,9 +159,9 @@ def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) 
     if torch.is_tensor(samples["y"]):
         th = upload(theta[:, None, :], samples["y"].device)
         pred = forward.predict_on_device(samples["r"], samples["wind"], th)[:, 0, :]
-        return _kl(samples["y"], pred, float(cfg.tau), samples["mask"]).cpu().numpy()
+        return kl_mismatch(samples["y"], pred, cfg.tau, samples["mask"])
     pred = forward.predict_uploaded(samples["r"], samples["wind"], theta[:, None, :])[:, 0, :]
     k = pred.shape[1]
     y_and_mask = upload(np.concatenate([np.asarray(samples["y"], dtype=float),
                                         np.asarray(samples["mask"], dtype=bool)], axis=1), forward.device)
-    return _kl(y_and_mask[:, :k], pred, float(cfg.tau), y_and_mask[:, k:] > 0.5).cpu().numpy()
+    return kl_mismatch(y_and_mask[:, :k], pred, cfg.tau, y_and_mask[:, k:] > 0.5)
