@@ -22,6 +22,7 @@ CUDA_MODULES = [
     "gsl_mujoco.estimation.forward_kernels",  # the estimators' forward model and fused MLE scores
     "gsl_mujoco.estimation.mle_device",       # the MLE's search on the card
     "gsl_mujoco.estimation.kl",               # the KL mismatch detector
+    "gsl_mujoco.estimation.particle_filter_device",   # the particle filter's weighing
     "gsl_mujoco.philox",                      # the per-world random streams
     "gsl_mujoco.planning.sym3",               # the planner's eigenvalues
     "gsl_mujoco.vehicle.mjwarp_backend",      # the quadrotors under MuJoCo Warp

@@ -9,7 +9,7 @@ import torch
 from gsl_mujoco.config import ConfigError, ForwardConfig, ParticleFilterConfig, PlumeConfig, SensorConfig
 from gsl_mujoco.estimation.forward import ForwardModel
 from gsl_mujoco.estimation.particle_filter import ParticleFilter
-from gsl_mujoco.estimation.particle_filter_device import (DeviceParticleFilter, merged_w1,
+from gsl_mujoco.estimation.particle_filter_device import (PARTICLE_LANES, DeviceParticleFilter, merged_w1,
                                                           systematic_resample_torch)
 from gsl_mujoco.rewards import posterior_shift, wasserstein1_weighted
 from test_particle_filter import lawnmower
@@ -39,7 +39,7 @@ def test_updates_give_the_numpy_filters_weights_for_the_same_ensembles():
         host.update(y, r, WIND, mask)
         dev.update(y, r, WIND, mask)
         np.testing.assert_allclose(dev.estimate, host.estimate, rtol=1e-12)
-        np.testing.assert_allclose(dev.entropy, host.entropy, rtol=1e-9)
+        np.testing.assert_allclose(dev.entropy, host.entropy, rtol=1e-9, atol=1e-12)   # nats
     assert host.entropy.max() < np.log(700) - 1.0                        # the weights moved a lot
     np.testing.assert_allclose(dev.weights, host.weights, rtol=1e-9, atol=1e-300)
     np.testing.assert_allclose(dev.ess, host.ess, rtol=1e-9)
@@ -158,6 +158,24 @@ def test_a_world_runs_the_same_whatever_the_others_do():
     start = DeviceParticleFilter(cfg, PLUME, 2, seed=[4, 5]).particles
     again.reset([1], seeds=[0, 5])
     np.testing.assert_array_equal(again.particles[1], start[1])
+
+
+def test_a_card_s_lanes_weigh_as_one_lane():
+    """The weighing kernel with a card's block of PARTICLE_LANES lanes a world (run on the CPU, whose
+    Warp blocks honour block_dim): one lane's weights to float64 round-off and the same resamplings,
+    hence the same particles, through a run that resamples often."""
+    cfg = ParticleFilterConfig(particles=700)
+    filters = [DeviceParticleFilter(cfg, PLUME, 2, seed=7) for _ in range(2)]
+    filters[1]._lanes = PARTICLE_LANES
+    resampled = 0
+    for y, r in measurements(SENSOR.noise_std, seed=2):
+        for pf in filters:
+            pf.update(y, r, WIND)
+        np.testing.assert_array_equal(filters[1].resampled, filters[0].resampled)
+        np.testing.assert_allclose(filters[1].weights, filters[0].weights, rtol=1e-12, atol=1e-300)
+        resampled += int(filters[0].resampled.sum())
+    assert resampled >= 10
+    np.testing.assert_allclose(filters[1].particles, filters[0].particles, rtol=1e-12)
 
 
 def test_needs_the_warp_backend():

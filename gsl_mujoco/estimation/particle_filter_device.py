@@ -1,8 +1,9 @@
 """The particle filter of Eq. (pf_update) with its ensembles on the forward model's device.
 
 ParticleFilter (particle_filter.py) keeps the ensembles in numpy; this one, selected by the forward
-model's "warp" backend, keeps them in torch tensors on the plume's device: the likelihood's forward
-model is the Warp kernel writing into them (ForwardModel.predict_on_device), the draws come from per-world Philox streams
+model's "warp" backend, keeps them in torch tensors on the plume's device: an update weighs each
+world's particles in one Warp kernel (weigh: the float32 forward model, the likelihood and the
+log-sum-exp normalisation, a block of lanes a world), the draws come from per-world Philox streams
 (gsl_mujoco.philox), and the W1 shift of Eq. (r_emd) is computed there too (posterior_shift), so
 the ensembles never cross to the host. The equations and the order of the steps are those of
 ParticleFilter, so for the same ensembles an update gives the same weights up to float64 round-off;
@@ -14,16 +15,23 @@ import math
 
 import numpy as np
 import torch
+import warp as wp
 
 from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, ParticleFilterConfig
 from ..philox import Streams
 from ..warp_util import upload
+from . import forward_kernels as K
 from .forward import ForwardModel, check_bounds, source_bounds
 from .particle_filter import binned_entropy, defensive_counts, update_inputs
 
 __all__ = ["DeviceParticleFilter", "systematic_resample_torch", "merged_w1"]
+
+# Lanes (threads of a block) that weigh one world's particles on a card (ours: 8 blocks of a warp on
+# an SM's scheduler; the 2 000 particles are then ~8 a lane). The CPU runs one lane.
+PARTICLE_LANES = 256
+_TWO_PI = wp.constant(wp.float64(2.0 * math.pi))
 
 
 def systematic_resample_torch(weights: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
@@ -58,6 +66,52 @@ def sorted_w1(order: torch.Tensor, gaps: torch.Tensor, signed: torch.Tensor) -> 
     return (cdf[:, :, :-1].abs() * gaps).sum(dim=(1, 2))
 
 
+@wp.kernel
+def weigh(particles: wp.array3d(dtype=wp.float64), weights: wp.array2d(dtype=wp.float64),
+          rows: wp.array(dtype=wp.int64), data: wp.array2d(dtype=wp.float64), forgetting: wp.float64,
+          bias: wp.float64, var_abs: wp.float64, rel: wp.float64, ess_limit: wp.float64, m: K.PlumeParams,
+          logw: wp.array2d(dtype=wp.float64), low: wp.array(dtype=wp.int32)):
+    """Eq. (pf_update) for world rows[i] and its sample data[i] = (y, r, u), a block of lanes a world
+    (launch_tiled; each lane every block_dim-th particle): ln w_k <- forgetting ln w_k + ln p(y | theta_k)
+    (ParticleFilter.log_likelihood, C from the float32 forward kernel), normalised by log-sum-exp; a
+    world whose likelihood is -inf (or NaN) for every particle keeps its weights. low[i] = 1 where the
+    new weights' ESS 1 / sum w^2 is below ess_limit."""
+    i, lane = wp.tid()
+    w = int(rows[i])
+    y = data[i, 0]
+    r = wp.vec3(wp.float32(data[i, 1]), wp.float32(data[i, 2]), wp.float32(data[i, 3]))
+    u = wp.vec3(wp.float32(data[i, 4]), wp.float32(data[i, 5]), wp.float32(data[i, 6]))
+    lanes = wp.block_dim()
+    top = wp.float64(-wp.inf)
+    for k in range(lane, weights.shape[1], lanes):
+        p = particles[w, k]
+        c = wp.float64(K.concentration(r, u, wp.vec3(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2])), m))
+        var = wp.max(var_abs + (rel * c) * (rel * c), wp.float64(1e-30))
+        res = (y - bias) - c
+        ll = wp.float64(-0.5) * res * res / var - wp.float64(0.5) * wp.log(_TWO_PI * var)
+        if wp.isnan(ll):
+            ll = wp.float64(-wp.inf)
+        logw[i, k] = forgetting * wp.log(weights[w, k]) + ll
+        top = wp.max(top, logw[i, k])
+    top = wp.tile_max(wp.tile(top))[0]
+    if not wp.isfinite(top):                 # the measurement explains nothing: the weights stay
+        if lane == 0:
+            low[i] = 0
+        return
+    total = wp.float64(0.0)
+    for k in range(lane, weights.shape[1], lanes):
+        total += wp.exp(logw[i, k] - top)
+    total = wp.tile_sum(wp.tile(total))[0]
+    squares = wp.float64(0.0)
+    for k in range(lane, weights.shape[1], lanes):
+        x = wp.exp(logw[i, k] - top) / total
+        weights[w, k] = x
+        squares += x * x
+    squares = wp.tile_sum(wp.tile(squares))[0]
+    if lane == 0:
+        low[i] = wp.where(wp.float64(1.0) / squares < ess_limit, 1, 0)
+
+
 class DeviceParticleFilter:
     """ParticleFilter's interface and equations over ensembles on `device` (module doc). Each world
     draws from its own Philox stream (`seed`: one int, split per world, or one per world)."""
@@ -88,6 +142,8 @@ class DeviceParticleFilter:
         self._order_stale = np.ones(W, dtype=bool)
         self._same_support = np.ones(W, dtype=bool)
         self._moments = None             # estimate and entropy on the host, until the ensembles change
+        self._logw = torch.empty((W, n), **f64)                         # weigh's log-weights
+        self._lanes = 1 if self.dev.type == "cpu" else PARTICLE_LANES
         self.reset()
 
     # --- views on the host ---
@@ -182,16 +238,6 @@ class DeviceParticleFilter:
         """m uniform points in the bounds for each of the worlds rows (already on the device)."""
         return self._lo + (self._hi - self._lo) * self.streams.uniform(rows, 3 * m).view(len(rows), m, 3)
 
-    def log_likelihood(self, y, r, wind, rows) -> torch.Tensor:
-        """ln p(y | theta_i) (n,Np) of the worlds `rows` (n,) from y (n,), r (n,3) and wind (n,3), all
-        tensors on the device; ParticleFilter.log_likelihood there."""
-        c = self.forward.predict_on_device(r[:, None, :], wind, self._particles[rows])[:, :, 0]
-        s = self.sensor_cfg
-        var = (s.noise_std ** 2 + self.cfg.model_error_abs ** 2 + (self.cfg.model_error_rel * c) ** 2).clamp(min=1e-30)
-        res = (y[:, None] - s.bias) - c
-        ll = -0.5 * res * res / var - 0.5 * torch.log(2.0 * math.pi * var)
-        return torch.where(torch.isnan(ll), -math.inf, ll)
-
     def update(self, y, r, wind, mask=None, anchor=None) -> None:
         """ParticleFilter.update: weigh by y (W,) at r (W,3) in wind (W,3) for the masked worlds, then
         resample those whose ESS fell below ess_threshold * N_p (anchor (W,3): see ParticleFilter)."""
@@ -210,16 +256,15 @@ class DeviceParticleFilter:
         self._same_support[masked_idx] = True
         if n == 0:
             return
-        data = packed[m + n:].view(n, 7)
-        logw = self.cfg.forgetting * torch.log(self._weights[rows]) + self.log_likelihood(
-            data[:, 0], data[:, 1:4], data[:, 4:7], rows)
-        top = logw.max(dim=1, keepdim=True).values
-        ok = torch.isfinite(top)
-        w = torch.exp(logw - torch.where(ok, top, 0.0))                # log-sum-exp normalisation
-        w = torch.where(ok, w / torch.where(ok, w.sum(dim=1, keepdim=True), 1.0), self._weights[rows])
-        self._weights[rows] = w
-        low = ok[:, 0] & (1.0 / (w * w).sum(dim=1) < self.cfg.ess_threshold * self.cfg.particles)
-        low = idx[low.cpu().numpy()]
+        cfg, s = self.cfg, self.sensor_cfg
+        flags = torch.empty(n, dtype=torch.int32, device=self.dev)
+        with self.forward.scope():                                   # one launch weighs every row
+            wp.launch_tiled(weigh, dim=n, block_dim=self._lanes, device=self.forward.device, inputs=[
+                wp.from_torch(self._particles, dtype=wp.float64), wp.from_torch(self._weights), wp.from_torch(rows),
+                wp.from_torch(packed[m + n:].view(n, 7)), cfg.forgetting, s.bias,
+                s.noise_std ** 2 + cfg.model_error_abs ** 2, cfg.model_error_rel, cfg.ess_threshold * cfg.particles,
+                self.forward.params, wp.from_torch(self._logw[:n]), wp.from_torch(flags)])
+        low = idx[flags.cpu().numpy() > 0]
         if low.size:
             self._resample(low, None if anchor is None else np.asarray(anchor, dtype=float).reshape(-1, 3)[low])
 
