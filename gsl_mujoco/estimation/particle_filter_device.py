@@ -84,8 +84,8 @@ def weigh(particles: wp.array3d(dtype=wp.float64), weights: wp.array2d(dtype=wp.
     lanes = wp.block_dim()
     top = wp.float64(-wp.inf)
     for k in range(lane, weights.shape[1], lanes):
-        p = particles[w, k]
-        c = wp.float64(K.concentration(r, u, wp.vec3(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2])), m))
+        theta = wp.vec3(wp.float32(particles[w, k, 0]), wp.float32(particles[w, k, 1]), wp.float32(particles[w, k, 2]))
+        c = wp.float64(K.concentration(r, u, theta, m))
         var = wp.max(var_abs + (rel * c) * (rel * c), wp.float64(1e-30))
         res = (y - bias) - c
         ll = wp.float64(-0.5) * res * res / var - wp.float64(0.5) * wp.log(_TWO_PI * var)
