@@ -1,8 +1,9 @@
-"""The EMGR planner of Eq. (planner_phi) as torch work on the forward model's device ("warp" backend).
+"""The EMGR planner of Eq. (planner_phi) on the forward model's device ("warp" backend).
 
-EMGRPlanner.velocity (emgr.py) step for step: the candidates, their planning sensitivities psi of
-Eq. (planner_phi) in one forward call (ForwardModel.predict_on_device), the Gramians
-A_j = gamma_w W_k + psi_j psi_j^T / (4 eps^2), their smallest eigenvalues in one kernel (sym3.py, Jacobi
+EMGRPlanner.velocity (emgr.py) step for step: the candidates and their probes as torch work, the
+probes' concentrations in one forward call (ForwardModel.predict_on_device), and then one Warp
+kernel, a thread per drone (choose): the planning sensitivities psi of Eq. (planner_phi), the
+Gramians A_j = gamma_w W_k + psi_j psi_j^T / (4 eps^2), their smallest eigenvalues (sym3.py, Jacobi
 where the host planner calls LAPACK), and the choice with its ties and fallback; the drones'
 velocities are what comes back. For the same inputs the velocities are the host planner's up to
 float64 round-off of the eigenvalues (so a near-tie of two candidates may fall the other way).
@@ -11,12 +12,70 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+import warp as wp
 
-from ..warp_util import upload
+from ..warp_util import init_warp, torch_stream, upload
 from .emgr import EMGRPlanner, _offsets, _vectors
-from .sym3 import smallest_eigenvalues
+from .sym3 import smallest_eigenvalue
 
 __all__ = ["DeviceEMGRPlanner"]
+
+init_warp()
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def _vec(a: wp.array2d(dtype=wp.float64), w: int, start: int) -> wp.vec3d:
+    return wp.vec3d(a[w, start], a[w, start + 1], a[w, start + 2])
+
+
+@wp.kernel
+def choose(c: wp.array3d(dtype=wp.float64), cand: wp.array3d(dtype=wp.float64), packed: wp.array2d(dtype=wp.float64),
+           has_gramian: int, denom: wp.float64, gamma_w: wp.float64, eps_w: wp.float64, step_time: wp.float64,
+           dt: wp.float64, v_max: wp.float64, lo: wp.vec3d, hi: wp.vec3d, index: wp.array2d(dtype=wp.float64),
+           choice: wp.array(dtype=wp.int64), min_index: wp.array(dtype=wp.float64),
+           fallback: wp.array(dtype=wp.bool), v: wp.array2d(dtype=wp.float64)):
+    """EMGRPlanner.velocity's choice for drone w: c (n, M, 6) the concentrations at each candidate's
+    probes (+eps e_i, then -eps e_i), cand (n, M, 3), packed[w] = (r, theta_hat[, W_k row-major])."""
+    w = wp.tid()
+    g = wp.mat33d()
+    if has_gramian != 0:
+        for a in range(3):
+            for b in range(3):
+                g[a, b] = gamma_w * packed[w, 6 + 3 * a + b]
+    best = wp.float64(wp.inf)
+    for j in range(c.shape[1]):
+        psi = wp.vec3d(c[w, j, 0] - c[w, j, 3], c[w, j, 1] - c[w, j, 4], c[w, j, 2] - c[w, j, 5])
+        m = wp.mat33d()
+        for a in range(3):
+            for b in range(3):
+                m[a, b] = g[a, b] + psi[a] * psi[b] / denom
+        index[w, j] = wp.float64(1.0) / wp.max(wp.max(smallest_eigenvalue(m), wp.float64(0.0)), eps_w)
+        best = wp.min(best, index[w, j])
+    pick = int(0)
+    top = wp.float64(-wp.inf)
+    most = wp.float64(-wp.inf)
+    for j in range(c.shape[1]):
+        info = wp.float64(0.0)
+        for a in range(3):
+            d = c[w, j, a] - c[w, j, a + 3]
+            info += d * d / denom
+        most = wp.max(most, info)
+        if index[w, j] == best and info > top:         # the first of the most informative ties
+            top = info
+            pick = j
+    r = _vec(packed, w, 0)
+    step = (wp.vec3d(cand[w, pick, 0], cand[w, pick, 1], cand[w, pick, 2]) - r) / step_time
+    home = most <= eps_w
+    if home:                                           # no sensitivity anywhere: toward theta_hat
+        step = (wp.min(wp.max(_vec(packed, w, 3), lo), hi) - r) / dt
+    speed = wp.length(step)
+    step = step * wp.min(v_max / wp.max(speed, wp.float64(1e-300)), wp.float64(1.0))
+    for a in range(3):
+        v[w, a] = step[a]
+    choice[w] = wp.int64(pick)
+    min_index[w] = best
+    fallback[w] = home
 
 
 class DeviceEMGRPlanner(EMGRPlanner):
@@ -45,25 +104,21 @@ class DeviceEMGRPlanner(EMGRPlanner):
             host.append(g.reshape(n, 9))
         packed = upload(np.concatenate(host, axis=1).astype(np.float64), self.device)               # one upload
         r_t, theta_t = packed[:, :3], packed[:, 3:6]
-        clip = lambda x: torch.maximum(torch.minimum(x, self._hi_t), self._lo_t)
-        cand = clip(r_t[:, None, :] + cfg.step_radius * self._directions)              # (n, M, 3)
+        cand = torch.maximum(torch.minimum(r_t[:, None, :] + cfg.step_radius * self._directions, self._hi_t), self._lo_t)
         m = cand.shape[1]
         probes = (cand[:, :, None, :] + self._offsets).reshape(n, 6 * m, 3)
-        c = conc_fn(probes, theta_t[:, None, :]).reshape(n, m, 6)
-        psi = c[..., :3] - c[..., 3:]
-        psi_gram = psi[..., :, None] * psi[..., None, :] / (4.0 * cfg.plan_eps * cfg.plan_eps)
-        a = psi_gram
-        if gramian is not None:
-            a = cfg.gamma_w * packed[:, 6:].reshape(n, 3, 3)[:, None] + psi_gram
-        sigma_min = smallest_eigenvalues(a).clamp(min=0.0)
-        index = 1.0 / sigma_min.clamp(min=cfg.eps_w)                                  # (n, M)
-        info = torch.diagonal(psi_gram, dim1=2, dim2=3).sum(dim=-1)                    # (n, M)
-        best = index.min(dim=1, keepdim=True).values
-        choice = torch.argmax(torch.where(index == best, info, -torch.inf), dim=1)
-        v = (cand[torch.arange(n, device=self.device), choice] - r_t) / (cfg.lookahead * cfg.dt)
-        fallback = info.max(dim=1, keepdim=True).values <= cfg.eps_w
-        v = torch.where(fallback, (clip(theta_t) - r_t) / cfg.dt, v)
-        speed = torch.linalg.vector_norm(v, dim=1, keepdim=True)
-        v = v * torch.clamp(cfg.v_max / speed.clamp(min=1e-300), max=1.0)
-        self.choice, self.index, self.min_index, self.fallback = choice, index, best[:, 0], fallback[:, 0]
+        c = conc_fn(probes, theta_t[:, None, :]).reshape(n, m, 6).contiguous()
+        f64 = dict(dtype=torch.float64, device=self.device)
+        index, best, v = torch.empty((n, m), **f64), torch.empty(n, **f64), torch.empty((n, 3), **f64)
+        choice = torch.empty(n, dtype=torch.int64, device=self.device)
+        fallback = torch.empty(n, dtype=torch.bool, device=self.device)
+        if n:
+            device = wp.device_from_torch(self.device)
+            wp.launch(choose, dim=n, device=device, stream=torch_stream(device.alias), inputs=[
+                wp.from_torch(c), wp.from_torch(cand.contiguous()), wp.from_torch(packed), int(gramian is not None),
+                4.0 * cfg.plan_eps * cfg.plan_eps, cfg.gamma_w, cfg.eps_w, cfg.lookahead * cfg.dt, cfg.dt, cfg.v_max,
+                wp.vec3d(*self.lo), wp.vec3d(*self.hi)],
+                outputs=[wp.from_torch(index), wp.from_torch(choice), wp.from_torch(best), wp.from_torch(fallback),
+                         wp.from_torch(v)])
+        self.choice, self.index, self.min_index, self.fallback = choice, index, best, fallback
         return v.cpu().numpy()

@@ -14,7 +14,7 @@ import warp as wp
 
 from ..warp_util import init_warp, torch_stream
 
-__all__ = ["smallest_eigenvalues"]
+__all__ = ["smallest_eigenvalue", "smallest_eigenvalues"]
 
 # Cyclic sweeps over the three off-diagonal pairs. Convergence is quadratic: on random and
 # rank-deficient test matrices 4 sweeps reach float64 round-off (tests/test_sym3.py); 6 leave room.
@@ -53,16 +53,21 @@ def _rotate(a: wp.mat33d, p: int, q: int, r: int) -> wp.mat33d:
     return m
 
 
-@wp.kernel
-def _smallest_eigenvalue(a: wp.array(dtype=wp.mat33d), out: wp.array(dtype=wp.float64)):
-    i = wp.tid()
-    m = a[i]
-    m = wp.float64(0.5) * (m + wp.transpose(m))          # symmetric to round-off, as eigvalsh assumes
+@wp.func
+def smallest_eigenvalue(a: wp.mat33d) -> wp.float64:
+    """The smallest eigenvalue of the symmetric matrix a, by SWEEPS cyclic Jacobi sweeps."""
+    m = wp.float64(0.5) * (a + wp.transpose(a))          # symmetric to round-off, as eigvalsh assumes
     for _ in range(SWEEPS):
         m = _rotate(m, 0, 1, 2)
         m = _rotate(m, 0, 2, 1)
         m = _rotate(m, 1, 2, 0)
-    out[i] = wp.min(wp.min(m[0, 0], m[1, 1]), m[2, 2])
+    return wp.min(wp.min(m[0, 0], m[1, 1]), m[2, 2])
+
+
+@wp.kernel
+def _smallest_eigenvalue(a: wp.array(dtype=wp.mat33d), out: wp.array(dtype=wp.float64)):
+    i = wp.tid()
+    out[i] = smallest_eigenvalue(a[i])
 
 
 def smallest_eigenvalues(a: torch.Tensor) -> torch.Tensor:
