@@ -7,8 +7,6 @@ where torch's operations took ~50 a check); host arrays go to a CPU launch.
 """
 from __future__ import annotations
 
-import contextlib
-
 import numpy as np
 import torch
 import warp as wp
@@ -94,43 +92,37 @@ def min_max_rows(x: wp.array2d(dtype=wp.float64), m: wp.array2d(dtype=wp.bool), 
             out[w, j] = scaled(x[w, j], r)
 
 
-def _rows(x, name: str, shape=None):
-    """x (W,Nb) as a float64 Warp array: a view of a device tensor, else a CPU array of the values."""
-    if torch.is_tensor(x):
-        return wp.from_torch(x.to(torch.float64))
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 2 or (shape is not None and x.shape != shape):
-        raise ValueError(f"{name} {x.shape} must be (W, Nb)" + (f" like the buffers {shape}" if shape else ""))
-    return wp.array(np.ascontiguousarray(x), dtype=wp.float64, device="cpu")
+def _rows(x, name: str, shape=None) -> torch.Tensor:
+    """x (W,Nb) as a float64 tensor: a device tensor as it is (or converted), host values viewed."""
+    x = x.to(torch.float64) if torch.is_tensor(x) else torch.from_numpy(np.array(x, dtype=float))
+    if x.dim() != 2 or (shape is not None and x.shape != shape):
+        raise ValueError(f"{name} {tuple(x.shape)} must be (W, Nb)" + (f" like the buffers {tuple(shape)}" if shape else ""))
+    return x
 
 
-def _mask(mask, shape: tuple, device) -> wp.array:
+def _mask(mask, x: torch.Tensor) -> torch.Tensor:
     if mask is None:
-        return wp.full(shape, True, dtype=wp.bool, device=device)
-    if torch.is_tensor(mask):
-        return wp.from_torch(mask.to(torch.bool))
-    m = np.asarray(mask, dtype=bool)
-    if m.shape != shape:
-        raise ValueError(f"mask {m.shape} must match the buffers {shape}")
-    return wp.array(m, dtype=wp.bool, device=device)
+        return torch.ones(x.shape, dtype=torch.bool, device=x.device)
+    m = mask.to(torch.bool) if torch.is_tensor(mask) else torch.from_numpy(np.array(mask, dtype=bool))
+    if m.shape != x.shape:
+        raise ValueError(f"mask {tuple(m.shape)} must match the buffers {tuple(x.shape)}")
+    return m.to(x.device)
 
 
-def _launch(kernel, out, *args) -> np.ndarray:
+def _launch(kernel, out: torch.Tensor, *args) -> np.ndarray:
     """kernel over the rows of args[0] on its device -> out on the host; on a GPU in order with the
-    work on torch's current stream (the launch and the copy back)."""
-    device = args[0].device
-    stream = wp.ScopedStream(torch_stream(str(device)), sync_enter=False) if device.is_cuda else contextlib.nullcontext()
-    with stream:
-        wp.launch(kernel, dim=args[0].shape[0], inputs=list(args), outputs=[out], device=device)
-        return out.numpy()
+    work on torch's current stream."""
+    device = wp.device_from_torch(out.device)
+    wp.launch(kernel, dim=out.shape[0], device=device, stream=torch_stream(device.alias),
+              inputs=[wp.from_torch(a) if torch.is_tensor(a) else a for a in args], outputs=[wp.from_torch(out)])
+    return out.cpu().numpy()
 
 
 def min_max(x, mask=None) -> np.ndarray:
     """(x - min) / (max - min) per world over the masked entries of x (W,Nb); constant rows -> 0.
     Masked-out entries are returned as 0."""
     x = _rows(x, "x")
-    out = wp.empty(x.shape, dtype=wp.float64, device=x.device)
-    return _launch(min_max_rows, out, x, _mask(mask, x.shape, x.device))
+    return _launch(min_max_rows, torch.empty_like(x), x, _mask(mask, x))
 
 
 def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
@@ -138,12 +130,10 @@ def kl_mismatch(obs, pred, tau: float, mask=None) -> np.ndarray:
     (Eq. (softmax_kl)), over the masked entries of the buffers obs, pred (W,Nb). 0 for an empty row."""
     obs = _rows(obs, "obs")
     pred = _rows(pred, "pred", obs.shape)
-    if pred.shape != obs.shape:
-        raise ValueError(f"obs {obs.shape} and pred {pred.shape} must both be (W, Nb)")
     if not tau > 0:
         raise ValueError(f"tau = {tau!r} must be > 0")
-    out = wp.empty(obs.shape[0], dtype=wp.float64, device=obs.device)
-    return _launch(mismatch_rows, out, obs, pred, _mask(mask, obs.shape, obs.device), wp.float64(tau))
+    out = torch.empty(obs.shape[0], dtype=torch.float64, device=obs.device)
+    return _launch(mismatch_rows, out, obs, pred, _mask(mask, obs), wp.float64(tau))
 
 
 def window_mismatch(samples: dict, theta, forward: ForwardModel, cfg: KLConfig) -> np.ndarray:
