@@ -24,8 +24,7 @@ CUDA_MODULES = [
     "gsl_mujoco.estimation.kl",               # the KL mismatch detector
     "gsl_mujoco.estimation.particle_filter_device",   # the particle filter's weighing
     "gsl_mujoco.philox",                      # the per-world random streams
-    "gsl_mujoco.planning.sym3",               # the planner's eigenvalues
-    "gsl_mujoco.planning.emgr_device",        # the planner's choice
+    "gsl_mujoco.planning.emgr_device",        # the planner's choice and its eigenvalues (sym3)
     "gsl_mujoco.vehicle.mjwarp_backend",      # the quadrotors under MuJoCo Warp
 ]
 

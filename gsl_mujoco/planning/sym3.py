@@ -1,20 +1,17 @@
-"""Smallest eigenvalues of many symmetric 3x3 matrices at once, one Warp thread per matrix.
+"""The smallest eigenvalue of a symmetric 3x3 matrix as a Warp function, in a thread's registers.
 
 The EMGR planner of Eq. (planner_phi) needs sigma_min of one Gramian per candidate and drone (~26 per
-drone every step). torch.linalg.eigvalsh hands such batches to cuSOLVER's batched Jacobi solver or
-to a loop over single solves, whose cost and launches depend on the torch build (several are known
-to be slow for small batched matrices); here one kernel runs the cyclic Jacobi method (Golub & Van
-Loan, Matrix Computations, Sec. 8.5) in float64 registers. Jacobi is backward stable: the
-eigenvalues come within a few ulps of |A| of the exact ones, as LAPACK's do.
+drone every step; emgr_device.choose calls this for each). torch.linalg.eigvalsh hands such batches
+to cuSOLVER's batched Jacobi solver or to a loop over single solves, whose cost and launches depend on
+the torch build (several are known to be slow for small batched matrices); here each thread runs the
+cyclic Jacobi method (Golub & Van Loan, Matrix Computations, Sec. 8.5) in float64 registers. Jacobi
+is backward stable: the eigenvalues come within a few ulps of |A| of the exact ones, as LAPACK's do.
 """
 from __future__ import annotations
 
-import torch
 import warp as wp
 
-from ..warp_util import init_warp, torch_stream
-
-__all__ = ["smallest_eigenvalue", "smallest_eigenvalues"]
+__all__ = ["smallest_eigenvalue"]
 
 # Cyclic sweeps over the three off-diagonal pairs. Convergence is quadratic: on random and
 # rank-deficient test matrices 4 sweeps reach float64 round-off (tests/test_sym3.py); 6 leave room.
@@ -62,24 +59,3 @@ def smallest_eigenvalue(a: wp.mat33d) -> wp.float64:
         m = _rotate(m, 0, 2, 1)
         m = _rotate(m, 1, 2, 0)
     return wp.min(wp.min(m[0, 0], m[1, 1]), m[2, 2])
-
-
-@wp.kernel
-def _smallest_eigenvalue(a: wp.array(dtype=wp.mat33d), out: wp.array(dtype=wp.float64)):
-    i = wp.tid()
-    out[i] = smallest_eigenvalue(a[i])
-
-
-def smallest_eigenvalues(a: torch.Tensor) -> torch.Tensor:
-    """The smallest eigenvalue of each symmetric matrix of a (..., 3, 3) tensor, float64 (...), on a's
-    device and, on a GPU, in order on torch's current stream there (no host synchronisation)."""
-    if a.shape[-2:] != (3, 3):
-        raise ValueError(f"a has shape {tuple(a.shape)}; expected (..., 3, 3)")
-    init_warp()
-    flat = a.to(torch.float64).reshape(-1, 3, 3).contiguous()
-    out = torch.empty(flat.shape[0], dtype=torch.float64, device=a.device)
-    if flat.shape[0]:
-        device = wp.device_from_torch(a.device)
-        wp.launch(_smallest_eigenvalue, dim=flat.shape[0], device=device, stream=torch_stream(device.alias),
-                  inputs=[wp.from_torch(flat, dtype=wp.mat33d)], outputs=[wp.from_torch(out)])
-    return out.reshape(a.shape[:-2])
