@@ -160,10 +160,11 @@ def test_a_world_runs_the_same_whatever_the_others_do():
     np.testing.assert_array_equal(again.particles[1], start[1])
 
 
-def test_a_card_s_lanes_weigh_as_one_lane():
-    """The weighing kernel with a card's block of PARTICLE_LANES lanes a world (run on the CPU, whose
-    Warp blocks honour block_dim): one lane's weights to float64 round-off and the same resamplings,
-    hence the same particles, through a run that resamples often."""
+def test_a_card_s_lanes_weigh_and_resample_as_one_lane():
+    """The weighing and resampling kernels with a card's block of PARTICLE_LANES lanes a world (run on
+    the CPU, whose Warp blocks honour block_dim): one lane's weights to float64 round-off and the same
+    resamplings, hence the same particles to round-off of the jitter's spread, through a run that
+    resamples often."""
     cfg = ParticleFilterConfig(particles=700)
     filters = [DeviceParticleFilter(cfg, PLUME, 2, seed=7) for _ in range(2)]
     filters[1]._lanes = PARTICLE_LANES

@@ -3,7 +3,8 @@
 ParticleFilter (particle_filter.py) keeps the ensembles in numpy; this one, selected by the forward
 model's "warp" backend, keeps them in torch tensors on the plume's device: an update weighs each
 world's particles in one Warp kernel (weigh: the float32 forward model, the likelihood and the
-log-sum-exp normalisation, a block of lanes a world), the draws come from per-world Philox streams
+log-sum-exp normalisation, a block of lanes a world) and a resampling moves them in another
+(resample_rows, after torch's systematic search), the draws come from per-world Philox streams
 (gsl_mujoco.philox), and the W1 shift of Eq. (r_emd) is computed there too (posterior_shift), so
 the ensembles never cross to the host. The equations and the order of the steps are those of
 ParticleFilter, so for the same ensembles an update gives the same weights up to float64 round-off;
@@ -110,6 +111,66 @@ def weigh(particles: wp.array3d(dtype=wp.float64), weights: wp.array2d(dtype=wp.
     squares = wp.tile_sum(wp.tile(squares))[0]
     if lane == 0:
         low[i] = wp.where(wp.float64(1.0) / squares < ess_limit, 1, 0)
+
+
+@wp.func
+def _clip(x: wp.vec3d, lo: wp.vec3d, hi: wp.vec3d) -> wp.vec3d:
+    return wp.vec3d(wp.max(wp.min(x[0], hi[0]), lo[0]), wp.max(wp.min(x[1], hi[1]), lo[1]),
+                    wp.max(wp.min(x[2], hi[2]), lo[2]))
+
+
+@wp.func
+def _row3(a: wp.array2d(dtype=wp.float64), i: int, k: int) -> wp.vec3d:
+    return wp.vec3d(a[i, 3 * k], a[i, 3 * k + 1], a[i, 3 * k + 2])
+
+
+@wp.kernel
+def resample_rows(weights: wp.array2d(dtype=wp.float64), before: wp.array3d(dtype=wp.float64),
+                  rows: wp.array(dtype=wp.int64), picks: wp.array2d(dtype=wp.int64),
+                  jitter: wp.array2d(dtype=wp.float64), fresh: wp.array2d(dtype=wp.float64),
+                  near: wp.array2d(dtype=wp.float64), anchors: wp.array2d(dtype=wp.float64),
+                  lo: wp.vec3d, hi: wp.vec3d, jitter_scale: wp.float64, jitter_min: wp.float64,
+                  anchor_std: wp.float64, n_anchor: int, n_def: int, w_kept: wp.float64, w_def: wp.float64,
+                  particles: wp.array3d(dtype=wp.float64)):
+    """ParticleFilter._resample and _redraw_defensive for world rows[i] from its draws, a block of lanes
+    a world (launch_tiled): the particles before[w] picked by systematic resampling (picks), jittered by
+    the weighted spread (jitter: standard normals, std = max(jitter_scale spread, jitter_min) per
+    axis) and clipped to [lo, hi]; then the last n_def particles (n_def = 0: none) from the prior
+    (fresh: uniforms), the first n_anchor of them around the row's anchor where it is finite (near:
+    standard normals, clipped), weighted w_def each and the others w_kept."""
+    i, lane = wp.tid()
+    w = int(rows[i])
+    n = weights.shape[1]
+    lanes = wp.block_dim()
+    total = wp.vec3d()
+    for k in range(lane, n, lanes):
+        total += weights[w, k] * wp.vec3d(before[w, k, 0], before[w, k, 1], before[w, k, 2])
+    est = wp.tile_sum(wp.tile(total), axis=1)
+    mean = wp.vec3d(est[0], est[1], est[2])
+    spread = wp.vec3d()
+    for k in range(lane, n, lanes):
+        d = wp.vec3d(before[w, k, 0], before[w, k, 1], before[w, k, 2]) - mean
+        spread += weights[w, k] * wp.cw_mul(d, d)
+    var = wp.tile_sum(wp.tile(spread), axis=1)
+    std = wp.vec3d()
+    for a in range(3):
+        std[a] = wp.max(wp.sqrt(var[a]) * jitter_scale, jitter_min)
+    anchor = wp.vec3d(anchors[i, 0], anchors[i, 1], anchors[i, 2])
+    finite = wp.isfinite(anchor[0]) and wp.isfinite(anchor[1]) and wp.isfinite(anchor[2])
+    for k in range(lane, n, lanes):
+        j = k - (n - n_def)
+        if n_def > 0 and j >= 0:
+            x = lo + wp.cw_mul(hi - lo, _row3(fresh, i, j))
+            if j < n_anchor and finite:
+                x = _clip(anchor + anchor_std * _row3(near, i, j), lo, hi)
+            weights[w, k] = w_def
+        else:
+            q = picks[i, k]
+            x = _clip(wp.vec3d(before[w, q, 0], before[w, q, 1], before[w, q, 2])
+                      + wp.cw_mul(_row3(jitter, i, k), std), lo, hi)
+            weights[w, k] = w_kept
+        for a in range(3):
+            particles[w, k, a] = x[a]
 
 
 class DeviceParticleFilter:
@@ -269,37 +330,30 @@ class DeviceParticleFilter:
             self._resample(low, None if anchor is None else np.asarray(anchor, dtype=float).reshape(-1, 3)[low])
 
     def _resample(self, idx: np.ndarray, anchor=None) -> None:
-        """ParticleFilter._resample: systematic resampling with Gaussian jitter, clipped to the bounds,
-        then the defensive particles."""
-        rows, cfg = upload(idx, self.dev), self.cfg
-        w, p = self._weights[rows], self._particles[rows]
-        self._particles_before[rows] = p
+        """ParticleFilter._resample and _redraw_defensive: systematic resampling with Gaussian jitter,
+        clipped to the bounds, then the defensive particles; the draws in ParticleFilter's order,
+        the rest one kernel (resample_rows)."""
+        rows, cfg, n = upload(idx, self.dev), self.cfg, self.cfg.particles
+        w = self._weights[rows]
+        self._particles_before[rows] = self._particles[rows]
         self._order_stale[idx], self._same_support[idx] = True, False
-        est = torch.einsum("wn,wnc->wc", w, p)
-        spread = torch.sqrt(torch.einsum("wn,wnc->wc", w, (p - est[:, None, :]) ** 2))
-        std = spread.mul(cfg.jitter_scale).clamp(min=cfg.jitter_min)
-        pick = systematic_resample_torch(w, self.streams.uniform(rows, 1)[:, 0])
-        new = torch.gather(p, 1, pick[:, :, None].expand_as(p))
-        new = new + self.streams.normal(rows, 3 * cfg.particles).view_as(new) * std[:, None, :]
-        self._particles[rows] = torch.maximum(torch.minimum(new, self._hi), self._lo)
-        self._redraw_defensive(idx, rows, anchor)
+        picks = systematic_resample_torch(w, self.streams.uniform(rows, 1)[:, 0])
+        jitter = self.streams.normal(rows, 3 * n)
+        n_anchor, n_def = defensive_counts(cfg)
+        if n_def >= n:
+            n_def = 0                                                # nothing to hold: all weights 1 / n
+        fresh = self.streams.uniform(rows, 3 * n_def) if n_def else jitter[:, :0]
+        near, anchors = jitter[:, :0], torch.full((len(idx), 3), math.nan, dtype=torch.float64, device=self.dev)
+        if n_def and anchor is not None and n_anchor:
+            anchors = upload(np.asarray(anchor, dtype=float), self.dev)
+            near = self.streams.normal(rows, 3 * n_anchor)
+        w_kept, w_def = ((1.0 - cfg.prior_mass) / (n - n_def), cfg.prior_mass / n_def) if n_def else (1.0 / n, 0.0)
+        with self.forward.scope():
+            wp.launch_tiled(resample_rows, dim=len(idx), block_dim=self._lanes, device=self.forward.device, inputs=[
+                wp.from_torch(self._weights), wp.from_torch(self._particles_before, dtype=wp.float64),
+                wp.from_torch(rows), wp.from_torch(picks), wp.from_torch(jitter), wp.from_torch(fresh.contiguous()),
+                wp.from_torch(near.contiguous()), wp.from_torch(anchors), wp.vec3d(*self.bounds[:, 0]),
+                wp.vec3d(*self.bounds[:, 1]), cfg.jitter_scale, cfg.jitter_min, cfg.anchor_std, n_anchor, n_def,
+                w_kept, w_def], outputs=[wp.from_torch(self._particles, dtype=wp.float64)])
         self.resampled[idx] = True
 
-    def _redraw_defensive(self, idx: np.ndarray, rows: torch.Tensor, anchor) -> None:
-        """ParticleFilter._redraw_defensive: the last n_anchor + n_prior particles around the anchor
-        (rows without a finite one: from the prior) and from the prior, holding prior_mass."""
-        cfg, n = self.cfg, self.cfg.particles
-        n_anchor, n_def = defensive_counts(cfg)
-        self._weights[rows] = 1.0 / n
-        if n_def == 0 or n_def >= n:
-            return
-        fresh = self._uniform_in_bounds(rows, n_def)
-        if anchor is not None and n_anchor:
-            a = upload(np.asarray(anchor, dtype=float), self.dev)
-            near = a[:, None, :] + cfg.anchor_std * self.streams.normal(rows, 3 * n_anchor).view(len(idx), n_anchor, 3)
-            near = torch.maximum(torch.minimum(near, self._hi), self._lo)
-            finite = torch.isfinite(a).all(dim=1)[:, None, None]
-            fresh[:, :n_anchor] = torch.where(finite, near, fresh[:, :n_anchor])
-        self._particles[rows, n - n_def:] = fresh
-        self._weights[rows, :n - n_def] = (1.0 - cfg.prior_mass) / (n - n_def)
-        self._weights[rows, n - n_def:] = cfg.prior_mass / n_def
