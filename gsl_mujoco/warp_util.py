@@ -21,6 +21,12 @@ def init_warp() -> None:
         _initialised = True
 
 
+def block_lanes(device, lanes: int) -> int:
+    """The block_dim of a kernel that shares a row's work between `lanes` threads on a card: `lanes`
+    there, 1 on the CPU, whose emulated lanes would only add work (one lane does the row in order)."""
+    return 1 if wp.get_device(device).is_cpu else int(lanes)
+
+
 def resolve_device(device: str) -> str:
     """Validate a device name ('cpu', 'cuda' or 'cuda:N') and return Warp's name for it."""
     init_warp()

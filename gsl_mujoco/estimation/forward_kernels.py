@@ -16,6 +16,8 @@ import math
 
 import warp as wp
 
+from ..warp_util import block_lanes
+
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
 # Lanes (threads of a block) that share one hypothesis's window in the scores of Eq. (proj_mle) on a
@@ -25,9 +27,8 @@ SCORE_LANES = 32
 
 
 def score_lanes(device) -> int:
-    """The block_dim of the score and ranking kernels on `device`: SCORE_LANES on a card, 1 on the
-    CPU, whose emulated lanes would only add work (one lane sums the samples in order)."""
-    return 1 if wp.get_device(device).is_cpu else SCORE_LANES
+    """The block_dim of the score and ranking kernels on `device` (SCORE_LANES on a card)."""
+    return block_lanes(device, SCORE_LANES)
 
 # Abramowitz & Stegun 7.1.26, as forward.erf (absolute error < 1.5e-7).
 _P = wp.constant(0.3275911)

@@ -22,7 +22,7 @@ from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, ParticleFilterConfig
 from ..philox import Streams
-from ..warp_util import upload
+from ..warp_util import block_lanes, upload
 from . import forward_kernels as K
 from .forward import ForwardModel, check_bounds, source_bounds
 from .particle_filter import binned_entropy, defensive_counts, update_inputs
@@ -68,7 +68,7 @@ def sorted_w1(order: torch.Tensor, gaps: torch.Tensor, signed: torch.Tensor) -> 
 
 
 @wp.kernel
-def weigh(particles: wp.array3d(dtype=wp.float64), weights: wp.array2d(dtype=wp.float64),
+def weigh(particles: wp.array2d(dtype=wp.vec3d), weights: wp.array2d(dtype=wp.float64),
           rows: wp.array(dtype=wp.int64), data: wp.array2d(dtype=wp.float64), forgetting: wp.float64,
           bias: wp.float64, var_abs: wp.float64, rel: wp.float64, ess_limit: wp.float64, m: K.PlumeParams,
           logw: wp.array2d(dtype=wp.float64), low: wp.array(dtype=wp.int32)):
@@ -85,7 +85,8 @@ def weigh(particles: wp.array3d(dtype=wp.float64), weights: wp.array2d(dtype=wp.
     lanes = wp.block_dim()
     top = wp.float64(-wp.inf)
     for k in range(lane, weights.shape[1], lanes):
-        theta = wp.vec3(wp.float32(particles[w, k, 0]), wp.float32(particles[w, k, 1]), wp.float32(particles[w, k, 2]))
+        p = particles[w, k]
+        theta = wp.vec3(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))
         c = wp.float64(K.concentration(r, u, theta, m))
         var = wp.max(var_abs + (rel * c) * (rel * c), wp.float64(1e-30))
         res = (y - bias) - c
@@ -113,25 +114,14 @@ def weigh(particles: wp.array3d(dtype=wp.float64), weights: wp.array2d(dtype=wp.
         low[i] = wp.where(wp.float64(1.0) / squares < ess_limit, 1, 0)
 
 
-@wp.func
-def _clip(x: wp.vec3d, lo: wp.vec3d, hi: wp.vec3d) -> wp.vec3d:
-    return wp.vec3d(wp.max(wp.min(x[0], hi[0]), lo[0]), wp.max(wp.min(x[1], hi[1]), lo[1]),
-                    wp.max(wp.min(x[2], hi[2]), lo[2]))
-
-
-@wp.func
-def _row3(a: wp.array2d(dtype=wp.float64), i: int, k: int) -> wp.vec3d:
-    return wp.vec3d(a[i, 3 * k], a[i, 3 * k + 1], a[i, 3 * k + 2])
-
-
 @wp.kernel
-def resample_rows(weights: wp.array2d(dtype=wp.float64), before: wp.array3d(dtype=wp.float64),
+def resample_rows(weights: wp.array2d(dtype=wp.float64), before: wp.array2d(dtype=wp.vec3d),
                   rows: wp.array(dtype=wp.int64), picks: wp.array2d(dtype=wp.int64),
-                  jitter: wp.array2d(dtype=wp.float64), fresh: wp.array2d(dtype=wp.float64),
-                  near: wp.array2d(dtype=wp.float64), anchors: wp.array2d(dtype=wp.float64),
+                  jitter: wp.array2d(dtype=wp.vec3d), fresh: wp.array2d(dtype=wp.vec3d),
+                  near: wp.array2d(dtype=wp.vec3d), anchors: wp.array(dtype=wp.vec3d),
                   lo: wp.vec3d, hi: wp.vec3d, jitter_scale: wp.float64, jitter_min: wp.float64,
                   anchor_std: wp.float64, n_anchor: int, n_def: int, w_kept: wp.float64, w_def: wp.float64,
-                  particles: wp.array3d(dtype=wp.float64)):
+                  particles: wp.array2d(dtype=wp.vec3d)):
     """ParticleFilter._resample and _redraw_defensive for world rows[i] from its draws, a block of lanes
     a world (launch_tiled): the particles before[w] picked by systematic resampling (picks), jittered by
     the weighted spread (jitter: standard normals, std = max(jitter_scale spread, jitter_min) per
@@ -144,33 +134,30 @@ def resample_rows(weights: wp.array2d(dtype=wp.float64), before: wp.array3d(dtyp
     lanes = wp.block_dim()
     total = wp.vec3d()
     for k in range(lane, n, lanes):
-        total += weights[w, k] * wp.vec3d(before[w, k, 0], before[w, k, 1], before[w, k, 2])
+        total += weights[w, k] * before[w, k]
     est = wp.tile_sum(wp.tile(total), axis=1)
     mean = wp.vec3d(est[0], est[1], est[2])
     spread = wp.vec3d()
     for k in range(lane, n, lanes):
-        d = wp.vec3d(before[w, k, 0], before[w, k, 1], before[w, k, 2]) - mean
+        d = before[w, k] - mean
         spread += weights[w, k] * wp.cw_mul(d, d)
     var = wp.tile_sum(wp.tile(spread), axis=1)
     std = wp.vec3d()
     for a in range(3):
         std[a] = wp.max(wp.sqrt(var[a]) * jitter_scale, jitter_min)
-    anchor = wp.vec3d(anchors[i, 0], anchors[i, 1], anchors[i, 2])
-    finite = wp.isfinite(anchor[0]) and wp.isfinite(anchor[1]) and wp.isfinite(anchor[2])
+    anchor = anchors[i]
+    finite = wp.isfinite(anchor)
     for k in range(lane, n, lanes):
         j = k - (n - n_def)
         if n_def > 0 and j >= 0:
-            x = lo + wp.cw_mul(hi - lo, _row3(fresh, i, j))
+            x = lo + wp.cw_mul(hi - lo, fresh[i, j])
             if j < n_anchor and finite:
-                x = _clip(anchor + anchor_std * _row3(near, i, j), lo, hi)
+                x = wp.max(wp.min(anchor + anchor_std * near[i, j], hi), lo)
             weights[w, k] = w_def
         else:
-            q = picks[i, k]
-            x = _clip(wp.vec3d(before[w, q, 0], before[w, q, 1], before[w, q, 2])
-                      + wp.cw_mul(_row3(jitter, i, k), std), lo, hi)
+            x = wp.max(wp.min(before[w, picks[i, k]] + wp.cw_mul(jitter[i, k], std), hi), lo)
             weights[w, k] = w_kept
-        for a in range(3):
-            particles[w, k, a] = x[a]
+        particles[w, k] = x
 
 
 class DeviceParticleFilter:
@@ -204,7 +191,7 @@ class DeviceParticleFilter:
         self._same_support = np.ones(W, dtype=bool)
         self._moments = None             # estimate and entropy on the host, until the ensembles change
         self._logw = torch.empty((W, n), **f64)                         # weigh's log-weights
-        self._lanes = 1 if self.dev.type == "cpu" else PARTICLE_LANES
+        self._lanes = block_lanes(self.forward.device, PARTICLE_LANES)
         self.reset()
 
     # --- views on the host ---
@@ -321,7 +308,7 @@ class DeviceParticleFilter:
         flags = torch.empty(n, dtype=torch.int32, device=self.dev)
         with self.forward.scope():                                   # one launch weighs every row
             wp.launch_tiled(weigh, dim=n, block_dim=self._lanes, device=self.forward.device, inputs=[
-                wp.from_torch(self._particles, dtype=wp.float64), wp.from_torch(self._weights), wp.from_torch(rows),
+                wp.from_torch(self._particles, dtype=wp.vec3d), wp.from_torch(self._weights), wp.from_torch(rows),
                 wp.from_torch(packed[m + n:].view(n, 7)), cfg.forgetting, s.bias,
                 s.noise_std ** 2 + cfg.model_error_abs ** 2, cfg.model_error_rel, cfg.ess_threshold * cfg.particles,
                 self.forward.params, wp.from_torch(self._logw[:n]), wp.from_torch(flags)])
@@ -349,11 +336,12 @@ class DeviceParticleFilter:
             near = self.streams.normal(rows, 3 * n_anchor)
         w_kept, w_def = ((1.0 - cfg.prior_mass) / (n - n_def), cfg.prior_mass / n_def) if n_def else (1.0 / n, 0.0)
         with self.forward.scope():
+            points = lambda t: wp.from_torch(t.reshape(len(idx), -1, 3).contiguous(), dtype=wp.vec3d)
             wp.launch_tiled(resample_rows, dim=len(idx), block_dim=self._lanes, device=self.forward.device, inputs=[
-                wp.from_torch(self._weights), wp.from_torch(self._particles_before, dtype=wp.float64),
-                wp.from_torch(rows), wp.from_torch(picks), wp.from_torch(jitter), wp.from_torch(fresh.contiguous()),
-                wp.from_torch(near.contiguous()), wp.from_torch(anchors), wp.vec3d(*self.bounds[:, 0]),
-                wp.vec3d(*self.bounds[:, 1]), cfg.jitter_scale, cfg.jitter_min, cfg.anchor_std, n_anchor, n_def,
-                w_kept, w_def], outputs=[wp.from_torch(self._particles, dtype=wp.float64)])
+                wp.from_torch(self._weights), wp.from_torch(self._particles_before, dtype=wp.vec3d),
+                wp.from_torch(rows), wp.from_torch(picks), points(jitter), points(fresh), points(near),
+                wp.from_torch(anchors, dtype=wp.vec3d), wp.vec3d(*self.bounds[:, 0]), wp.vec3d(*self.bounds[:, 1]),
+                cfg.jitter_scale, cfg.jitter_min, cfg.anchor_std, n_anchor, n_def, w_kept, w_def],
+                outputs=[wp.from_torch(self._particles, dtype=wp.vec3d)])
         self.resampled[idx] = True
 
