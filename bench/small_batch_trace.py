@@ -16,7 +16,9 @@ import torch
 from torch.autograd import DeviceType
 from torch.profiler import ProfilerActivity, profile
 
-from gsl_mujoco.mission import Mission
+from tqdm import tqdm
+
+from gsl_mujoco.benchmarks.rollout import compare_missions
 from gsl_mujoco.timing import BlockTimer
 
 
@@ -40,13 +42,23 @@ class _marked:
         return self.range.__exit__(*exc)
 
 
+def mark_blocks(mission) -> None:
+    """Mark the blocks of the timer that the Mission shares with its onboard autonomy as profiler
+    ranges ("block:<name>"), without the device syncs of its profiled mode."""
+    mission.timer.__class__, mission.timer.enabled, mission.timer.sync = MarkedTimer, True, None
+
+
+def check_counts(parser, args, **least) -> None:
+    """parser.error naming the option whose count is below its least value (least: option -> minimum)."""
+    for name, low in least.items():
+        if getattr(args, name) < low:
+            parser.error(f"--{name} {getattr(args, name)}: give at least {low}")
+
+
 def _missions(worlds: int, device: str) -> dict:
-    kw = dict(device=device, autonomy_overrides={"forward.backend": "warp"})
-    children = np.random.SeedSequence(0).spawn(worlds)
-    singles = [Mission("stage1", nplume=1, seeds=[children[i]], **kw) for i in range(worlds)]
-    batched = Mission("stage1", nplume=worlds, seed=0, **kw)
-    for m in singles + [batched]:      # the timer the Mission shares with its onboard autonomy, marked
-        m.timer.__class__, m.timer.enabled, m.timer.sync = MarkedTimer, True, None
+    singles, batched = compare_missions("stage1", worlds, device=device, autonomy_overrides={"forward.backend": "warp"})
+    for m in singles + [batched]:
+        mark_blocks(m)
     return {"separate": (lambda a: [m.step(a[i:i + 1]) for i, m in enumerate(singles)],
                          lambda: [m.reset() for m in singles]),
             "batched": (batched.step, batched.reset)}
@@ -75,13 +87,14 @@ def main() -> int:
     parser.add_argument("--warmup", type=int, default=200)
     parser.add_argument("--top", type=int, default=40)
     args = parser.parse_args()
+    check_counts(parser, args, worlds=1, steps=1, warmup=0, top=1)
     cuda = args.device.startswith("cuda")
     activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
     result = {"device": torch.cuda.get_device_name() if cuda else "cpu", "worlds": args.worlds}
     for name, (step, start) in _missions(args.worlds, args.device).items():
         start()
         rng = np.random.default_rng(0)
-        for _ in range(args.warmup):
+        for _ in tqdm(range(args.warmup), desc=f"{name} warm-up", unit="step"):
             step(rng.uniform(-1, 1, (args.worlds, 3)))
         t0 = time.perf_counter()
         for _ in range(args.steps):                   # unprofiled: the rate

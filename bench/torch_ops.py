@@ -1,8 +1,8 @@
 """Torch operations per step in each block of the closed loop, warp path: ``python bench/torch_ops.py
-[--worlds 16] [--device cpu]`` prints JSON.
+[--worlds 16] [--device cpu]`` prints JSON (a progress bar on stderr).
 
 The paper's setting with ``forward.backend = "warp"`` (the estimators' path on a card), counted on the
-device given (here the CPU: the same operations as on a card, where each one is a kernel launch and
+device given (here the CPU: the same operations as on a card, where most are a kernel launch and
 ~5-15 us of the host's time). Only operations called from outside torch count (an operation's own
 sub-operations do not); Warp's launches are not torch operations and do not count.
 """
@@ -13,8 +13,10 @@ from collections import Counter
 import numpy as np
 from torch.profiler import ProfilerActivity, profile
 
+from tqdm import tqdm
+
 from gsl_mujoco.mission import Mission
-from small_batch_trace import MarkedTimer
+from small_batch_trace import check_counts, mark_blocks
 
 
 def block_of(event) -> str:
@@ -33,12 +35,13 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=200)
     args = parser.parse_args()
+    check_counts(parser, args, worlds=1, steps=1, warmup=0)
     mission = Mission("stage1", nplume=args.worlds, seed=0, device=args.device,
                       autonomy_overrides={"forward.backend": "warp"})
-    mission.timer.__class__, mission.timer.enabled, mission.timer.sync = MarkedTimer, True, None
+    mark_blocks(mission)
     mission.reset()
     rng = np.random.default_rng(0)
-    for _ in range(args.warmup):
+    for _ in tqdm(range(args.warmup), desc="warm-up", unit="step"):
         mission.step(rng.uniform(-1, 1, (args.worlds, 3)))
     tracking = 0
     with profile(activities=[ProfilerActivity.CPU]) as prof:

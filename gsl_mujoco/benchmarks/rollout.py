@@ -115,23 +115,27 @@ def mission_kwargs(args) -> dict:
     return kw
 
 
+def compare_missions(stage: str, n: int, **kw) -> tuple:
+    """(n single-world Missions, one Mission of n worlds) on the same worlds: single i is world i of
+    the batched one (child i of its SeedSequence); kw are Mission's keywords for all of them."""
+    from gsl_mujoco.mission import Mission
+
+    children = np.random.SeedSequence(0).spawn(n)
+    return [Mission(stage, nplume=1, seeds=[children[i]], **kw) for i in range(n)], Mission(stage, nplume=n, seed=0, **kw)
+
+
 def separate_vs_batched(args, n: int) -> dict:
     """n single-world Missions stepped one after another vs one Mission of n worlds, on the same worlds:
     single i replays world i of the batched mission (child i of its SeedSequence) under the same random
     actions, so both do the same work (scenes, phases, estimator updates). Neither runs the block timer
     (its device syncs would slow the batched one); with --hotspots both run under cProfile and the
     result lists each one's hotspots (calls per step of the n worlds: what grows with the batch)."""
-    from gsl_mujoco.mission import Mission
-
-    stage = f"stage{args.stage}"
-    kw = dict(vehicle=args.vehicle, device=args.device, **mission_kwargs(args))
-    children = np.random.SeedSequence(0).spawn(n)
-    singles = [Mission(stage, nplume=1, seeds=[children[i]], **kw) for i in range(n)]
+    singles, batched = compare_missions(f"stage{args.stage}", n, vehicle=args.vehicle, device=args.device,
+                                        **mission_kwargs(args))
 
     def separate_step(actions):
         return [m.step(actions[i:i + 1])[4]["phase"] for i, m in enumerate(singles)]
 
-    batched = Mission(stage, nplume=n, seed=0, **kw)
     rates, tracking, profiles = {}, {}, {}
     for name, step, start in (("separate", separate_step, lambda: [m.reset() for m in singles]),
                               ("batched", lambda a: batched.step(a)[4]["phase"], batched.reset)):
