@@ -17,7 +17,7 @@ python3 -c "import torch, numpy, warp; print('torch', torch.__version__, 'numpy'
 for s in $STEPS; do case $s in
   tests) step tests 240 python3 -m pytest -q -p no:cacheprovider tests/test_estimators_devices.py tests/test_plume_devices.py \
           tests/test_sym3.py tests/test_score_lanes.py tests/test_mle.py tests/test_particle_filter_device.py \
-          tests/test_warp_util.py ;;
+          tests/test_warp_util.py tests/test_warp_launch.py tests/test_forward.py ;;
   estimation) step estimation 170 $G bench estimation --device cuda --forward-backend warp \
           --worlds "${ESTIMATION_WORLDS:-16,128,1024,4096}" --repeats 5 --json "$OUT/estimation_warp.json" ;;
   sor_solvers) step sor_solvers 150 $G bench plume --device cuda --graph-worlds "${SOLVER_WORLDS:-128,1024}" \

@@ -13,6 +13,7 @@ import torch
 import warp as wp
 
 from .config import ConfigError
+from .warp_launch import launch
 from .warp_util import resolve_device, torch_stream, upload
 
 __all__ = ["philox_words", "world_sequences", "stream_keys", "Streams"]
@@ -135,9 +136,7 @@ class Streams:
             keys, calls = self.keys[rows].contiguous(), self.calls[rows].contiguous()
         out = torch.empty((len(keys), m), dtype=torch.float64, device=self.torch_device)
         if out.numel():
-            wp.launch(_draw, dim=out.shape, inputs=[wp.from_torch(keys), wp.from_torch(calls), int(normal)],
-                      outputs=[wp.from_torch(out)], device=self.device,
-                      stream=torch_stream(self.device))
+            launch(_draw, out.shape, [keys, calls, int(normal), out], self.device, stream=torch_stream(self.device))
             if rows is None:             # after the launch on the same stream, which reads calls
                 self.calls += 1
             else:

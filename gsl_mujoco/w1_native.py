@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .warp_launch import launch
+
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
 # numpy's pairwise summation (numpy/_core/src/umath/loops_utils.h.src, PW_BLOCKSIZE 128), then one
@@ -128,9 +130,7 @@ def _launch(kernel, arrays: list, support: int) -> np.ndarray:
     one value per row (arrays[-1], signed, has one row per output)."""
     out = np.empty(arrays[-1].shape[0])
     arrays = arrays + [np.empty(max(support - 1, 1)), out]
-    wp.launch(kernel, dim=1, device="cpu",
-              inputs=[wp.array(a, dtype=wp.float64 if a.dtype == np.float64 else wp.int64, device="cpu", copy=False)
-                      for a in arrays])
+    launch(kernel, 1, arrays, "cpu")
     return out
 
 

@@ -45,6 +45,7 @@ import warp as wp
 from ..config import ConfigError, PlumeConfig
 from ..config.estimation import SOURCE_Z_MAX, ForwardConfig
 from ..warp_util import resolve_device, torch_stream, upload
+from ..warp_launch import launch
 from . import forward_kernels as K
 from . import forward_native
 
@@ -168,10 +169,9 @@ class ForwardModel:
         if u.dim() == 2:
             u = u[:, None, :].expand_as(r)
         out = torch.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=torch.float32, device=r.device)
-        vec3 = lambda t: wp.from_torch(t.contiguous(), dtype=wp.vec3)
         with self.scope():
-            wp.launch(K.predict, dim=out.shape, inputs=[vec3(r), vec3(u), vec3(th), self.params],
-                      outputs=[wp.from_torch(out)], device=self.device)
+            launch(K.predict, out.shape, [r.contiguous(), u.contiguous(), th.contiguous(), self.params, out],
+                   self.device)
         return out.to(torch.float64)
 
     def predict_uploaded(self, points, wind, hypotheses):
@@ -222,9 +222,9 @@ class ForwardModel:
         packed = np.concatenate([th, todo[..., None].astype(np.float32)], axis=2)
         with self.scope():
             score = wp.empty(th.shape[:2], dtype=wp.float64, device=self.device)
-            wp.launch_tiled(K.correlation, dim=score.shape, block_dim=K.score_lanes(self.device),
-                            inputs=[window, wp.array(packed, dtype=float, device=self.device), float(eps_mle),
-                                    int(bool(nonnegative)), self.params], outputs=[score], device=self.device)
+            launch(K.correlation, score.shape, [window, wp.array(packed, dtype=float, device=self.device),
+                                                float(eps_mle), int(bool(nonnegative)), self.params, score],
+                   self.device, block_dim=K.score_lanes(self.device))
             return score.numpy()
 
     def cache(self, shape: tuple) -> wp.array:
@@ -238,12 +238,11 @@ class ForwardModel:
         DeviceWindow.write hands them over); hypotheses a device vec3 array (H,) (e.g. from self.vectors)."""
         with self.scope():
             if torch.is_tensor(points):
-                vec3 = lambda t: wp.from_torch(t.contiguous(), dtype=wp.vec3)
-                inputs = [vec3(points), vec3(wind), hypotheses, wp.from_torch(rows), wp.from_torch(slots)]
+                inputs = [points.contiguous(), wind.contiguous(), hypotheses, rows, slots]
             else:
                 inputs = self._uploaded_samples(rows, slots, points, wind, hypotheses)
-            wp.launch(K.predict_into, dim=(inputs[0].shape[0], hypotheses.shape[0]), inputs=inputs + [self.params],
-                      outputs=[cache], device=self.device)
+            launch(K.predict_into, (inputs[0].shape[0], hypotheses.shape[0]), inputs + [self.params, cache],
+                   self.device)
 
     def _uploaded_samples(self, rows, slots, points, wind, hypotheses) -> list:
         """predict_into's inputs from host arrays: one upload each for the floats and the ints."""
@@ -266,9 +265,8 @@ class ForwardModel:
             raise ValueError(f"window {window.shape} must hold {rows.size} worlds of {cache.shape[2]} slots")
         with self.scope():
             score = wp.empty((rows.size, cache.shape[1]), dtype=wp.float64, device=self.device) if out is None else out
-            wp.launch(K.cached_correlation, dim=score.shape,
-                      inputs=[cache, wp.array(rows, dtype=int, device=self.device), window, float(eps_mle),
-                              int(bool(nonnegative))], outputs=[score], device=self.device)
+            launch(K.cached_correlation, score.shape, [cache, upload(rows, self.device), window, float(eps_mle),
+                                                      int(bool(nonnegative)), score], self.device)
         return score
 
     def vectors(self, x) -> wp.array:

@@ -12,6 +12,7 @@ import torch
 import warp as wp
 
 from ..config.estimation import KLConfig
+from ..warp_launch import launch
 from ..warp_util import init_warp, torch_stream, upload
 from .forward import ForwardModel
 
@@ -113,8 +114,7 @@ def _launch(kernel, out: torch.Tensor, *args) -> np.ndarray:
     """kernel over the rows of args[0] on its device -> out on the host; on a GPU in order with the
     work on torch's current stream."""
     device = wp.device_from_torch(out.device)
-    wp.launch(kernel, dim=out.shape[0], device=device, stream=torch_stream(device.alias),
-              inputs=[wp.from_torch(a) if torch.is_tensor(a) else a for a in args], outputs=[wp.from_torch(out)])
+    launch(kernel, out.shape[0], [*args, out], device, stream=torch_stream(device.alias))
     return out.cpu().numpy()
 
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from ..warp_launch import launch
 from . import forward_kernels as K
 
 __all__ = ["DeviceSearch"]
@@ -247,11 +248,10 @@ class DeviceSearch:
 
     def _run(self, cache: wp.array, rows: np.ndarray, window: wp.array) -> np.ndarray:
         cfg, dev, n = self.cfg, self.device, len(rows)
-        launch = lambda kernel, dim, *args: wp.launch(kernel, dim=dim, inputs=list(args), device=dev)
+        run = lambda kernel, dim, *args: launch(kernel, dim, args, dev)
         coarse, centres, flags = self.coarse_score[:n], self.centres[:n], self.flags[:n]
         self.forward.cached_correlation(cache, rows, window, *self._score_args[:2], out=coarse)
-        top = lambda score, cand: wp.launch_tiled(top_of_candidates, dim=n, inputs=[score, cand, centres],
-                                                  block_dim=self.lanes, device=dev)
+        top = lambda score, cand: launch(top_of_candidates, n, [score, cand, centres], dev, block_dim=self.lanes)
         top(coarse, self.grid[:n])
         flags.fill_(1)
         # the buffers' first n worlds, sliced once (a Warp slice costs more host time than a launch)
@@ -259,19 +259,19 @@ class DeviceSearch:
         spacing = self.coarse_spacing.copy()
         for _ in range(cfg.refine_levels):
             spacing = spacing / 2.0
-            launch(stencils, cand.shape, centres, wp.vec3d(*spacing), self.lo, self.hi, cand)
+            run(stencils, cand.shape, centres, wp.vec3d(*spacing), self.lo, self.hi, cand)
             self._score(window, cand, flags, none_known, no_scores, score)
             top(score, cand)
         best = self.best[:n]
-        launch(first_centre, n, centres, best)
+        run(first_centre, n, centres, best)
         known, known_score = cand, score                                    # the last stencils
         rounds = [(self.cand[j][:n, :27], self.score[j][:n, :27]) for j in (1, 0)]   # one stencil a world
         step = wp.vec3d(*spacing)
         for k in range(cfg.polish_steps):
             cand, score = rounds[k % 2]
-            launch(stencils, cand.shape, best, step, self.lo, self.hi, cand)
+            run(stencils, cand.shape, best, step, self.lo, self.hi, cand)
             self._score(window, cand, flags, known, known_score, score)
-            launch(climb, n, score, cand, flags, best)
+            run(climb, n, score, cand, flags, best)
             known, known_score = cand, score
         return best.numpy().reshape(n, 3)
 
@@ -280,15 +280,13 @@ class DeviceSearch:
         queue_above candidates each distinct position not among the known ones is evaluated once."""
         dev, model = self.device, self._score_args
         if cand.shape[0] * cand.shape[1] <= self.queue_above:
-            wp.launch_tiled(score_candidates, dim=cand.shape, inputs=[window, cand, active, *model, score],
-                            block_dim=self.lanes, device=dev)
+            launch(score_candidates, cand.shape, [window, cand, active, *model, score], dev, block_dim=self.lanes)
             return
         self.count.zero_()
-        wp.launch(queue_new_points, dim=cand.shape, inputs=[cand, active, known, known_score, self.queue, self.count,
-                                                             score], device=dev)
-        wp.launch_tiled(score_queue, dim=cand.shape[0] * cand.shape[1], block_dim=self.lanes,
-                        inputs=[window, cand, self.queue, self.count, *model, score], device=dev)
-        wp.launch(fill_repeats, dim=cand.shape, inputs=[cand, active, known, score], device=dev)
+        launch(queue_new_points, cand.shape, [cand, active, known, known_score, self.queue, self.count, score], dev)
+        launch(score_queue, cand.shape[0] * cand.shape[1], [window, cand, self.queue, self.count, *model, score], dev,
+               block_dim=self.lanes)
+        launch(fill_repeats, cand.shape, [cand, active, known, score], dev)
 
 
 @wp.kernel

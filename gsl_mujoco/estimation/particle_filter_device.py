@@ -22,6 +22,7 @@ from ..config import ConfigError, PlumeConfig, SensorConfig
 from ..config._validate import check_int
 from ..config.estimation import ForwardConfig, ParticleFilterConfig
 from ..philox import Streams
+from ..warp_launch import launch
 from ..warp_util import block_lanes, upload
 from . import forward_kernels as K
 from .forward import ForwardModel, check_bounds, source_bounds
@@ -177,6 +178,7 @@ class DeviceParticleFilter:
         self.streams = Streams(seed, self.nworld, self.forward.device)
         self.dev = self.streams.torch_device
         self._lo, self._hi = (torch.as_tensor(self.bounds[:, i], device=self.dev) for i in (0, 1))
+        self._lo_vec, self._hi_vec = (wp.vec3d(*self.bounds[:, i]) for i in (0, 1))     # resample_rows's clip
         W, n = self.nworld, cfg.particles
         f64 = dict(dtype=torch.float64, device=self.dev)
         self._particles, self._weights = torch.zeros((W, n, 3), **f64), torch.full((W, n), 1.0 / n, **f64)
@@ -307,11 +309,10 @@ class DeviceParticleFilter:
         cfg, s = self.cfg, self.sensor_cfg
         flags = torch.empty(n, dtype=torch.int32, device=self.dev)
         with self.forward.scope():                                   # one launch weighs every row
-            wp.launch_tiled(weigh, dim=n, block_dim=self._lanes, device=self.forward.device, inputs=[
-                wp.from_torch(self._particles, dtype=wp.vec3d), wp.from_torch(self._weights), wp.from_torch(rows),
-                wp.from_torch(packed[m + n:].view(n, 7)), cfg.forgetting, s.bias,
-                s.noise_std ** 2 + cfg.model_error_abs ** 2, cfg.model_error_rel, cfg.ess_threshold * cfg.particles,
-                self.forward.params, wp.from_torch(self._logw[:n]), wp.from_torch(flags)])
+            launch(weigh, n, [self._particles, self._weights, rows, packed[m + n:].view(n, 7), cfg.forgetting, s.bias,
+                              s.noise_std ** 2 + cfg.model_error_abs ** 2, cfg.model_error_rel,
+                              cfg.ess_threshold * cfg.particles, self.forward.params, self._logw[:n], flags],
+                   self.forward.device, block_dim=self._lanes)
         low = idx[flags.cpu().numpy() > 0]
         if low.size:
             self._resample(low, None if anchor is None else np.asarray(anchor, dtype=float).reshape(-1, 3)[low])
@@ -336,12 +337,10 @@ class DeviceParticleFilter:
             near = self.streams.normal(rows, 3 * n_anchor)
         w_kept, w_def = ((1.0 - cfg.prior_mass) / (n - n_def), cfg.prior_mass / n_def) if n_def else (1.0 / n, 0.0)
         with self.forward.scope():
-            points = lambda t: wp.from_torch(t.reshape(len(idx), -1, 3).contiguous(), dtype=wp.vec3d)
-            wp.launch_tiled(resample_rows, dim=len(idx), block_dim=self._lanes, device=self.forward.device, inputs=[
-                wp.from_torch(self._weights), wp.from_torch(self._particles_before, dtype=wp.vec3d),
-                wp.from_torch(rows), wp.from_torch(picks), points(jitter), points(fresh), points(near),
-                wp.from_torch(anchors, dtype=wp.vec3d), wp.vec3d(*self.bounds[:, 0]), wp.vec3d(*self.bounds[:, 1]),
-                cfg.jitter_scale, cfg.jitter_min, cfg.anchor_std, n_anchor, n_def, w_kept, w_def],
-                outputs=[wp.from_torch(self._particles, dtype=wp.vec3d)])
+            points = lambda t: t.reshape(len(idx), -1, 3).contiguous()
+            launch(resample_rows, len(idx), [
+                self._weights, self._particles_before, rows, picks, points(jitter), points(fresh), points(near),
+                anchors, self._lo_vec, self._hi_vec, cfg.jitter_scale, cfg.jitter_min, cfg.anchor_std, n_anchor, n_def,
+                w_kept, w_def, self._particles], self.forward.device, block_dim=self._lanes)
         self.resampled[idx] = True
 

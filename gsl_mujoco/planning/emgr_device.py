@@ -14,6 +14,7 @@ import numpy as np
 import torch
 import warp as wp
 
+from ..warp_launch import launch
 from ..warp_util import init_warp, torch_stream, upload
 from .emgr import EMGRPlanner, _offsets, _vectors
 from .sym3 import smallest_eigenvalue
@@ -89,6 +90,7 @@ class DeviceEMGRPlanner(EMGRPlanner):
         on = lambda a: torch.as_tensor(a, dtype=torch.float64, device=self.device)
         self._directions, self._lo_t, self._hi_t = on(self.directions), on(self.lo), on(self.hi)
         self._offsets = on(_offsets(cfg.plan_eps))
+        self._lo_vec, self._hi_vec = wp.vec3d(*self.lo), wp.vec3d(*self.hi)      # choose's clip
 
     def velocity(self, conc_fn, r, theta_hat, gramian=None) -> np.ndarray:
         """v_emgr (W, 3) of EMGRPlanner.velocity; gramian (W, 3, 3) or None."""
@@ -114,11 +116,8 @@ class DeviceEMGRPlanner(EMGRPlanner):
         fallback = torch.empty(n, dtype=torch.bool, device=self.device)
         if n:
             device = wp.device_from_torch(self.device)
-            wp.launch(choose, dim=n, device=device, stream=torch_stream(device.alias), inputs=[
-                wp.from_torch(c), wp.from_torch(cand.contiguous()), wp.from_torch(packed), int(gramian is not None),
-                4.0 * cfg.plan_eps * cfg.plan_eps, cfg.gamma_w, cfg.eps_w, cfg.lookahead * cfg.dt, cfg.dt, cfg.v_max,
-                wp.vec3d(*self.lo), wp.vec3d(*self.hi)],
-                outputs=[wp.from_torch(index), wp.from_torch(choice), wp.from_torch(best), wp.from_torch(fallback),
-                         wp.from_torch(v)])
+            launch(choose, n, [c, cand.contiguous(), packed, int(gramian is not None), 4.0 * cfg.plan_eps * cfg.plan_eps,
+                               cfg.gamma_w, cfg.eps_w, cfg.lookahead * cfg.dt, cfg.dt, cfg.v_max, self._lo_vec,
+                               self._hi_vec, index, choice, best, fallback, v], device, stream=torch_stream(device.alias))
         self.choice, self.index, self.min_index, self.fallback = choice, index, best, fallback
         return v.cpu().numpy()

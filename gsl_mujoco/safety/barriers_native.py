@@ -15,6 +15,7 @@ import numpy as np
 import warp as wp
 
 from ..config import RCBFConfig
+from ..warp_launch import launch
 
 wp.set_module_options({"enable_backward": False, "optimization_level": 3})
 
@@ -116,10 +117,6 @@ def _pass_kernel(r: wp.array2d(dtype=wp.float64), u_blend: wp.array2d(dtype=wp.f
 CONSTANTS = ("z_min", "z_max", "lx", "ly", "delta_s", "band_margin", "gamma_b", "d_max", "v_max", "speed_box")
 
 
-def _cpu(a: np.ndarray, dtype) -> wp.array:
-    return wp.array(a, dtype=dtype, device="cpu", copy=False)
-
-
 def filter_pass(r: np.ndarray, u_blend: np.ndarray, obstacles: np.ndarray, counts: np.ndarray,
                 num_barriers: int, cfg: RCBFConfig) -> dict:
     """The filter's pass over W worlds: r, u_blend (W,3) float64, obstacles (W,K,4) float64, counts (W,)
@@ -134,12 +131,8 @@ def filter_pass(r: np.ndarray, u_blend: np.ndarray, obstacles: np.ndarray, count
     lx, ly = cfg.domain_xy
     fields = {"lx": lx, "ly": ly}
     constants = np.array([float(fields[n] if n in fields else getattr(cfg, n)) for n in CONSTANTS])
-    f64 = wp.float64
-    wp.launch(_pass_kernel, dim=1, device="cpu", inputs=[
-        _cpu(r, f64), _cpu(u_blend, f64), _cpu(obstacles, f64), _cpu(counts, wp.int64), _cpu(constants, f64),
-        _cpu(out["h"], f64), _cpu(out["grad"], f64), _cpu(out["valid"], wp.uint8), _cpu(out["lower"], f64),
-        _cpu(out["outside"], wp.uint8), _cpu(out["min_barrier"], f64), _cpu(out["min_band"], f64),
-        _cpu(out["flags"], wp.int32)])
+    launch(_pass_kernel, 1, [r, u_blend, obstacles, counts, constants, out["h"], out["grad"], out["valid"], out["lower"],
+                             out["outside"], out["min_barrier"], out["min_band"], out["flags"]], "cpu")
     out["valid"] = out["valid"].view(bool)
     out["outside"] = out["outside"].view(bool)
     return out
