@@ -53,11 +53,15 @@ def _words(counters: wp.array(dtype=wp.vec4ui), keys: wp.array(dtype=wp.vec2ui),
 
 
 @wp.kernel
-def _draw(keys: wp.array(dtype=wp.int64), calls: wp.array(dtype=wp.int64), normal: int,
-          out: wp.array2d(dtype=wp.float64)):
-    """out[w, j]: uniform in [0, 1) (normal = 0) or standard normal (Box-Muller), from counter
-    (j, call lo, call hi, 0) under world w's key (its low word k0, high word k1)."""
-    w, j = wp.tid()
+def _draw(keys: wp.array(dtype=wp.int64), calls: wp.array(dtype=wp.int64), rows: wp.array(dtype=wp.int64),
+          every: int, normal: int, out: wp.array2d(dtype=wp.float64), advanced: wp.array(dtype=wp.int64)):
+    """out[i, j]: uniform in [0, 1) (normal = 0) or standard normal (Box-Muller), from counter
+    (j, call lo, call hi, 0) under the key of world w = rows[i] (i itself if every; its low word k0,
+    high word k1); advanced[i] = its call + 1 (unless every)."""
+    i, j = wp.tid()
+    w = i
+    if every == 0:
+        w = int(rows[i])
     call, key = wp.uint64(calls[w]), wp.uint64(keys[w])
     c = philox(wp.vec4ui(wp.uint32(j), wp.uint32(call & _MASK32), wp.uint32(call >> _SHIFT), wp.uint32(0)),
                wp.uint32(key & _MASK32), wp.uint32(key >> _SHIFT))
@@ -65,7 +69,16 @@ def _draw(keys: wp.array(dtype=wp.int64), calls: wp.array(dtype=wp.int64), norma
     if normal != 0:
         radius = wp.sqrt(wp.float64(-2.0) * wp.log(wp.float64(1.0) - u))      # 1 - u in (0, 1]
         u = radius * wp.cos(wp.float64(2.0 * wp.pi) * unit(c[2], c[3]))
-    out[w, j] = u
+    out[i, j] = u
+    if every == 0 and j == 0:
+        advanced[i] = calls[w] + wp.int64(1)
+
+
+@wp.kernel
+def _advance(rows: wp.array(dtype=wp.int64), advanced: wp.array(dtype=wp.int64), calls: wp.array(dtype=wp.int64)):
+    """calls[rows[i]] = advanced[i] (a world listed twice advances once, as torch's calls[rows] += 1)."""
+    i = wp.tid()
+    calls[rows[i]] = advanced[i]
 
 
 def philox_words(counters, keys) -> np.ndarray:
@@ -129,16 +142,18 @@ class Streams:
         return self._draw(rows, m, 1)
 
     def _draw(self, rows, m: int, normal: int) -> torch.Tensor:
-        if rows is None:                 # every world: no index upload, no gathers
-            keys, calls = self.keys, self.calls
-        else:
-            rows = rows if torch.is_tensor(rows) else upload(np.asarray(rows, dtype=np.int64), self.torch_device)
-            keys, calls = self.keys[rows].contiguous(), self.calls[rows].contiguous()
-        out = torch.empty((len(keys), m), dtype=torch.float64, device=self.torch_device)
+        every = rows is None                 # every world: no index upload, no gathers
+        if not every and not torch.is_tensor(rows):
+            rows = upload(np.asarray(rows, dtype=np.int64), self.torch_device)
+        n = self.keys.shape[0] if every else len(rows)
+        out = torch.empty((n, m), dtype=torch.float64, device=self.torch_device)
         if out.numel():
-            launch(_draw, out.shape, [keys, calls, int(normal), out], self.device, stream=torch_stream(self.device))
-            if rows is None:             # after the launch on the same stream, which reads calls
+            stream = torch_stream(self.device)
+            index, advanced = (self.calls, self.calls) if every else (rows, torch.empty_like(rows))
+            launch(_draw, out.shape, [self.keys, self.calls, index, int(every), int(normal), out, advanced],
+                   self.device, stream=stream)
+            if every:                        # after the launch on the same stream, which reads calls
                 self.calls += 1
             else:
-                self.calls[rows] += 1
+                launch(_advance, n, [rows, advanced, self.calls], self.device, stream=stream)
         return out

@@ -58,13 +58,18 @@ def device_sync(device: str):
 
 _warp_streams: dict = {}      # Warp's handles on torch's streams, by (device, CUDA stream handle)
 _priority_streams: dict = {}  # the high-priority torch stream of each device
+_in_priority: dict = {}       # device name -> Warp's handle on its priority stream, inside priority_stream
 
 
 def torch_stream(device: str):
     """Warp's handle on torch's current stream of `device` (None on the CPU): estimators that mix
-    torch and Warp launch there, in order with their torch work."""
+    torch and Warp launch there, in order with their torch work. Inside priority_stream, the block's
+    stream without asking torch (whose query costs ~10 us of host time)."""
     if device == "cpu":
         return None
+    handle = _in_priority.get(device)
+    if handle is not None:
+        return handle
     import torch
 
     stream = torch.cuda.current_stream(torch.device(device))
@@ -75,31 +80,39 @@ def torch_stream(device: str):
     return handle
 
 
+def on_torch_stream(device: str):
+    """A context in which Warp works on torch's current stream of `device`: nothing to do on the CPU
+    or inside priority_stream, whose block already set it."""
+    if device == "cpu" or device in _in_priority:
+        return contextlib.nullcontext()
+    return wp.ScopedStream(torch_stream(device), sync_enter=False)
+
+
 @contextlib.contextmanager
 def priority_stream(device: str):
     """Within the block, torch's and Warp's current stream of `device` is a high-priority stream,
     ordered after the work queued on torch's stream before the block and before the work queued after
     it. The onboard autonomy runs there, so that its short kernels pass the plume's long ones
-    (PlumeWorld.step_async, on a stream of default priority) instead of queueing behind them. Nothing
-    on the CPU."""
-    if device == "cpu":
+    (PlumeWorld.step_async, on a stream of default priority) instead of queueing behind them; the
+    block must not switch torch's stream (torch_stream answers the block's). Nothing on the CPU."""
+    if device == "cpu" or device in _in_priority:      # nothing, or already inside such a block
         yield
         return
     import torch
 
     dev = torch.device(device)
     outer = torch.cuda.current_stream(dev)
-    if outer.priority < 0:                       # already inside such a block
-        yield
-        return
     inner = _priority_streams.get(dev)
     if inner is None:
         inner = _priority_streams[dev] = torch.cuda.Stream(dev, priority=-1)
     inner.wait_stream(outer)
     try:
-        with torch.cuda.stream(inner), wp.ScopedStream(torch_stream(device), sync_enter=False):
-            yield
+        with torch.cuda.stream(inner):
+            handle = _in_priority[device] = torch_stream(device)
+            with wp.ScopedStream(handle, sync_enter=False):
+                yield
     finally:
+        _in_priority.pop(device, None)
         outer.wait_stream(inner)
 
 

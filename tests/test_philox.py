@@ -53,3 +53,14 @@ def test_every_world_at_once_equals_the_rows_in_order():
         np.testing.assert_array_equal(getattr(a, draw)(None, 7).numpy(), getattr(b, draw)([0, 1, 2], 7).numpy())
     np.testing.assert_array_equal(a.calls.numpy(), [3, 3, 3])
     np.testing.assert_array_equal(a.uniform([1], 4).numpy(), b.uniform([1], 4).numpy())
+
+
+def test_a_world_listed_twice_draws_one_row_twice_and_advances_once():
+    """rows with a repeat: the same numbers in both rows and one call more for that world (as
+    torch's calls[rows] += 1), so its next draw is what a single listing would have given next."""
+    a, b = Streams([3, 4, 5], 3), Streams([3, 4, 5], 3)
+    twice = a.normal([1, 2, 1], 6).numpy()
+    np.testing.assert_array_equal(twice[0], twice[2])
+    np.testing.assert_array_equal(twice[:2], b.normal([1, 2], 6).numpy())
+    np.testing.assert_array_equal(a.calls.numpy(), [0, 1, 1])
+    np.testing.assert_array_equal(a.uniform([1], 3).numpy(), b.uniform([1], 3).numpy())

@@ -44,7 +44,7 @@ import warp as wp
 
 from ..config import ConfigError, PlumeConfig
 from ..config.estimation import SOURCE_Z_MAX, ForwardConfig
-from ..warp_util import resolve_device, torch_stream, upload
+from ..warp_util import on_torch_stream, resolve_device, upload
 from ..warp_launch import launch
 from . import forward_kernels as K
 from . import forward_native
@@ -139,9 +139,7 @@ class ForwardModel:
     def scope(self):
         """A context in which Warp works on the estimators' stream (torch's current one; nothing on the
         CPU)."""
-        if not self._on_gpu:
-            return contextlib.nullcontext()
-        return wp.ScopedStream(torch_stream(self.device), sync_enter=False)
+        return on_torch_stream(self.device) if self._on_gpu else contextlib.nullcontext()
 
     # --- public API ---
     def predict(self, points, wind, hypotheses) -> np.ndarray:
