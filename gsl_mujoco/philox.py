@@ -54,24 +54,33 @@ def _words(counters: wp.array(dtype=wp.vec4ui), keys: wp.array(dtype=wp.vec2ui),
 
 @wp.kernel
 def _draw(keys: wp.array(dtype=wp.int64), calls: wp.array(dtype=wp.int64), rows: wp.array(dtype=wp.int64),
-          every: int, normal: int, out: wp.array2d(dtype=wp.float64), advanced: wp.array(dtype=wp.int64)):
-    """out[i, j]: uniform in [0, 1) (normal = 0) or standard normal (Box-Muller), from counter
-    (j, call lo, call hi, 0) under the key of world w = rows[i] (i itself if every; its low word k0,
-    high word k1); advanced[i] = its call + 1 (unless every)."""
+          every: int, ends: wp.vec4i, normals: wp.vec4i, draws: int, n: int, out: wp.array(dtype=wp.float64),
+          advanced: wp.array(dtype=wp.int64)):
+    """Draw k (< draws) of world w = rows[i] (i itself if every) takes the columns ends[k-1] <= j <
+    ends[k] of thread (i, j) and is out[n ends[k-1] + i m_k + j - ends[k-1]] (one (n, m_k) block per
+    draw): uniform in [0, 1) (normals[k] = 0) or standard normal (Box-Muller), from counter (j -
+    ends[k-1], call lo, call hi, 0) of the world's call + k, under its key (low word k0, high word
+    k1); advanced[i] = its call + draws (unless every)."""
     i, j = wp.tid()
     w = i
     if every == 0:
         w = int(rows[i])
-    call, key = wp.uint64(calls[w]), wp.uint64(keys[w])
-    c = philox(wp.vec4ui(wp.uint32(j), wp.uint32(call & _MASK32), wp.uint32(call >> _SHIFT), wp.uint32(0)),
+    k = int(0)
+    start = int(0)
+    for d in range(3):
+        if d < draws - 1 and j >= ends[d]:
+            k = d + 1
+            start = ends[d]
+    call, key = wp.uint64(calls[w] + wp.int64(k)), wp.uint64(keys[w])
+    c = philox(wp.vec4ui(wp.uint32(j - start), wp.uint32(call & _MASK32), wp.uint32(call >> _SHIFT), wp.uint32(0)),
                wp.uint32(key & _MASK32), wp.uint32(key >> _SHIFT))
     u = unit(c[0], c[1])
-    if normal != 0:
+    if normals[k] != 0:
         radius = wp.sqrt(wp.float64(-2.0) * wp.log(wp.float64(1.0) - u))      # 1 - u in (0, 1]
         u = radius * wp.cos(wp.float64(2.0 * wp.pi) * unit(c[2], c[3]))
-    out[i, j] = u
+    out[n * start + i * (ends[k] - start) + j - start] = u
     if every == 0 and j == 0:
-        advanced[i] = calls[w] + wp.int64(1)
+        advanced[i] = calls[w] + wp.int64(draws)
 
 
 @wp.kernel
@@ -135,25 +144,37 @@ class Streams:
     def uniform(self, rows, m: int) -> torch.Tensor:
         """(n, m) uniform draws of the worlds rows (indices on the host, or a tensor of them on the
         device; None: every world)."""
-        return self._draw(rows, m, 0)
+        return self.draws(rows, ("uniform", m))[0]
 
     def normal(self, rows, m: int) -> torch.Tensor:
         """uniform's standard normal draws."""
-        return self._draw(rows, m, 1)
+        return self.draws(rows, ("normal", m))[0]
 
-    def _draw(self, rows, m: int, normal: int) -> torch.Tensor:
+    def draws(self, rows, *kinds) -> list:
+        """Up to four draws one after another, ("uniform" or "normal", m) each, in one launch: the
+        (n, m) tensors that as many calls of uniform and normal would give in that order (a draw of
+        no numbers is no call)."""
         every = rows is None                 # every world: no index upload, no gathers
         if not every and not torch.is_tensor(rows):
             rows = upload(np.asarray(rows, dtype=np.int64), self.torch_device)
         n = self.keys.shape[0] if every else len(rows)
-        out = torch.empty((n, m), dtype=torch.float64, device=self.torch_device)
-        if out.numel():
+        if any(kind not in ("uniform", "normal") for kind, _ in kinds):
+            raise ValueError(f"draws {kinds!r}: each kind must be 'uniform' or 'normal'")
+        sizes = [int(m) for _, m in kinds]
+        drawn = [(kind, m) for kind, m in kinds if m > 0] if n else []
+        if len(drawn) > 4:
+            raise ValueError(f"{len(drawn)} draws at once; at most 4")
+        out = torch.empty(n * sum(sizes), dtype=torch.float64, device=self.torch_device)
+        if drawn:
+            ends = np.cumsum([m for _, m in drawn]).tolist()
             stream = torch_stream(self.device)
             index, advanced = (self.calls, self.calls) if every else (rows, torch.empty_like(rows))
-            launch(_draw, out.shape, [self.keys, self.calls, index, int(every), int(normal), out, advanced],
-                   self.device, stream=stream)
+            launch(_draw, (n, ends[-1]), [self.keys, self.calls, index, int(every), wp.vec4i(*(ends + [0] * 4)[:4]),
+                                          wp.vec4i(*([int(kind == "normal") for kind, _ in drawn] + [0] * 4)[:4]),
+                                          len(drawn), n, out, advanced], self.device, stream=stream)
             if every:                        # after the launch on the same stream, which reads calls
-                self.calls += 1
+                self.calls += len(drawn)
             else:
                 launch(_advance, n, [rows, advanced, self.calls], self.device, stream=stream)
-        return out
+        blocks = torch.split(out, [n * m for m in sizes])
+        return [block.view(n, m) for block, m in zip(blocks, sizes)]

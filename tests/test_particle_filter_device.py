@@ -79,6 +79,9 @@ class NumpyDraws:
     def normal(self, rows, m):
         return torch.as_tensor(self.rng.standard_normal((len(rows), m)))
 
+    def draws(self, rows, *kinds):
+        return [getattr(self, kind)(rows, m) for kind, m in kinds]
+
 
 def test_with_numpys_draws_a_resampling_gives_the_numpy_filters_particles():
     """Systematic resampling, jitter, clipping and the defensive particles around an anchor: the

@@ -64,3 +64,20 @@ def test_a_world_listed_twice_draws_one_row_twice_and_advances_once():
     np.testing.assert_array_equal(twice[:2], b.normal([1, 2], 6).numpy())
     np.testing.assert_array_equal(a.calls.numpy(), [0, 1, 1])
     np.testing.assert_array_equal(a.uniform([1], 3).numpy(), b.uniform([1], 3).numpy())
+
+
+@pytest.mark.parametrize("rows", [None, [2, 0]])
+def test_draws_at_once_equal_the_calls_one_after_another(rows):
+    """draws(rows, ...) gives what uniform and normal give called in turn, skips a draw of no numbers
+    as those calls do, and leaves the streams where the calls leave them."""
+    a, b = Streams([3, 4, 5], 3), Streams([3, 4, 5], 3)
+    kinds = [("uniform", 1), ("normal", 12), ("uniform", 0), ("uniform", 7), ("normal", 5)]
+    together = a.draws(rows, *kinds)
+    for (kind, m), got in zip(kinds, together):
+        np.testing.assert_array_equal(got.numpy(), getattr(b, kind)(rows, m).numpy())
+    np.testing.assert_array_equal(a.calls.numpy(), b.calls.numpy())
+    np.testing.assert_array_equal(a.normal(None, 3).numpy(), b.normal(None, 3).numpy())
+    with pytest.raises(ValueError, match="at most 4"):
+        a.draws(rows, *[("normal", 2)] * 5)
+    with pytest.raises(ValueError, match="'uniform' or 'normal'"):
+        a.draws(rows, ("gauss", 2))

@@ -3,10 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+import warp as wp
 
 from ..config import ConfigError
 from ..config._validate import check_int, check_range
-from ..warp_util import upload
+from ..warp_launch import launch
+from ..warp_util import resolve_device, torch_stream, upload
 
 __all__ = ["gl_weights", "FractionalWindFilter", "DeviceFractionalWindFilter"]
 
@@ -83,27 +85,41 @@ class FractionalWindFilter:
         return self.filtered.copy()
 
 
+@wp.kernel
+def _device_update(packed: wp.array2d(dtype=wp.float64), slot: int, table: wp.array2d(dtype=wp.float64),
+                   hist: wp.array2d(dtype=wp.vec3d), filtered: wp.array(dtype=wp.vec3d)):
+    """World w appends its wind packed[w, :3] at the ring's slot and filters its packed[w, 3] samples,
+    newest first (FractionalWindFilter.update)."""
+    w = wp.tid()
+    length = hist.shape[1]
+    hist[w, slot] = wp.vec3d(packed[w, 0], packed[w, 1], packed[w, 2])
+    weights = int(packed[w, 3]) - 1
+    total = wp.vec3d()
+    for lag in range(length):
+        total += table[weights, lag] * hist[w, (slot - lag + length) % length]
+    filtered[w] = total
+
+
 class DeviceFractionalWindFilter(FractionalWindFilter):
     """FractionalWindFilter with the wind histories on a torch device (the forward model's, with its
-    "warp" backend): each update hands over the new winds (W,3) and the sample counts in one upload
-    and takes back the filtered winds; the same sums, up to float64 round-off of their order."""
+    "warp" backend): each update hands over the new winds (W,3) and the sample counts in one upload,
+    appends and filters in one kernel and takes back the filtered winds; the same sums, up to float64
+    round-off of their order."""
 
     def __init__(self, alpha: float, length: int, nworld: int = 1, device: str = "cpu"):
         super().__init__(alpha, length, nworld)
         self.device = torch.device(device)
+        self._warp_device = resolve_device(str(self.device))
         self._hist = torch.zeros((self.nworld, self.length, 3), dtype=torch.float64, device=self.device)
-        self._lags = torch.arange(self.length, device=self.device)
-        table = torch.where(self._lags[None, :] <= self._lags[:, None],
-                            torch.as_tensor(self._raw, device=self.device)[None, :], 0.0)
-        self._table_t = table / table.sum(dim=1, keepdim=True)
+        self._table_t = torch.as_tensor(self._table, device=self.device)
 
     def update(self, wind) -> np.ndarray:
         """FractionalWindFilter.update on the device."""
         u = self._winds(wind)
         slot, n = self._advance()
         packed = upload(np.concatenate([u, n[:, None]], axis=1), self.device)                   # (W,4)
-        self._hist[:, slot] = packed[:, :3]
-        weights = self._table_t[packed[:, 3].long() - 1]
-        newest_first = (slot - self._lags) % self.length
-        self.filtered = torch.einsum("wj,wjc->wc", weights, self._hist[:, newest_first]).cpu().numpy()
+        out = torch.empty((self.nworld, 3), dtype=torch.float64, device=self.device)
+        launch(_device_update, self.nworld, [packed, slot, self._table_t, self._hist, out], self._warp_device,
+               stream=torch_stream(self._warp_device))
+        self.filtered = out.cpu().numpy()
         return self.filtered.copy()

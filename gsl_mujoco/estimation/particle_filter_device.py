@@ -325,16 +325,16 @@ class DeviceParticleFilter:
         w = self._weights[rows]
         self._particles_before[rows] = self._particles[rows]
         self._order_stale[idx], self._same_support[idx] = True, False
-        picks = systematic_resample_torch(w, self.streams.uniform(rows, 1)[:, 0])
-        jitter = self.streams.normal(rows, 3 * n)
         n_anchor, n_def = defensive_counts(cfg)
         if n_def >= n:
             n_def = 0                                                # nothing to hold: all weights 1 / n
-        fresh = self.streams.uniform(rows, 3 * n_def) if n_def else jitter[:, :0]
-        near, anchors = jitter[:, :0], torch.full((len(idx), 3), math.nan, dtype=torch.float64, device=self.dev)
-        if n_def and anchor is not None and n_anchor:
-            anchors = upload(np.asarray(anchor, dtype=float), self.dev)
-            near = self.streams.normal(rows, 3 * n_anchor)
+        anchored = bool(n_def and anchor is not None and n_anchor)
+        # the offsets, the jitter, the fresh prior points and those near the anchor: one launch
+        offsets, jitter, fresh, near = self.streams.draws(rows, ("uniform", 1), ("normal", 3 * n),
+                                                          ("uniform", 3 * n_def), ("normal", 3 * n_anchor * anchored))
+        picks = systematic_resample_torch(w, offsets[:, 0])
+        anchors = (upload(np.asarray(anchor, dtype=float), self.dev) if anchored
+                   else torch.full((len(idx), 3), math.nan, dtype=torch.float64, device=self.dev))
         w_kept, w_def = ((1.0 - cfg.prior_mass) / (n - n_def), cfg.prior_mass / n_def) if n_def else (1.0 / n, 0.0)
         with self.forward.scope():
             points = lambda t: t.reshape(len(idx), -1, 3).contiguous()
