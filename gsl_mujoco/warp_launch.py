@@ -4,8 +4,10 @@ A batched step of a few worlds is bound by the host (PERFORMANCE.md, session 25)
 ~15 us of Python a launch (module lookup, argument checks and packing), and a torch tensor wrapped
 as a wp.array (wp.from_torch) another ~10 us an argument. `launch` records each kernel's launch once
 per device and block size (Warp's wp.Launch), then replays it after setting only the arguments that
-changed; a torch tensor goes over as Warp's array descriptor, checked here against the kernel's
-argument type (dtype, dimensions, device), as wp.launch would check a wp.array.
+changed (a tensor that is the one of the last launch, where it lay then, is not looked at again); a
+torch tensor goes over as Warp's array descriptor, checked here against the kernel's argument type
+(dtype, dimensions, item shape, device), as wp.launch would check a wp.array. ~10 us a launch of
+five arguments on this CPU, against ~80 through wp.from_torch wrappers (bench/README.md).
 """
 from __future__ import annotations
 
@@ -59,13 +61,21 @@ def _arg_specs(kernel) -> list:
 
 
 class _Command:
-    """A recorded launch and the arguments and dimensions it was last given (the launch holds its
-    module's executable, which stays loaded, even if Warp rebuilds the module for a kernel added later)."""
+    """A recorded launch, the arguments and dimensions it was last given, and where each tensor among
+    them lay (the launch holds its module's executable, which stays loaded, even if Warp rebuilds the
+    module for a kernel added later)."""
 
-    __slots__ = ("launch", "args", "dim")
+    __slots__ = ("launch", "args", "dim", "where")
 
     def __init__(self, launch, args, dim):
         self.launch, self.args, self.dim = launch, args, dim
+        self.where = [_where(a) for a in args]
+
+
+def _where(a):
+    """A tensor's memory, shape and strides (None for anything else): while the same tensor lies
+    where it lay, its descriptor stays valid."""
+    return (a.data_ptr(), a.shape, a.stride()) if isinstance(a, torch.Tensor) else None
 
 
 def _same(a, b) -> bool:
@@ -88,11 +98,11 @@ def launch(kernel, dim, args, device, block_dim: int | None = None, stream=None)
     if len(args) != len(specs):
         raise TypeError(f"kernel {kernel.key} takes {len(specs)} arguments, {len(args)} given")
     on_cuda = device.is_cuda
-    packed = [spec.descriptor(kernel, a, on_cuda) if spec is not None and isinstance(a, (torch.Tensor, np.ndarray))
-              else a for spec, a in zip(specs, args)]
     key = (kernel, device.alias, block_dim)
     command = _commands.get(key)
     if command is None:
+        packed = [spec.descriptor(kernel, a, on_cuda) if spec is not None and isinstance(a, (torch.Tensor, np.ndarray))
+                  else a for spec, a in zip(specs, args)]
         recorded = wp.launch(kernel, dim=dims, inputs=packed, device=device, block_dim=block_dim, record_cmd=True)
         command = _commands[key] = _Command(recorded, list(args), dims)
     else:
@@ -100,11 +110,15 @@ def launch(kernel, dim, args, device, block_dim: int | None = None, stream=None)
         if dims != command.dim:
             cmd.set_dim(dims)
             command.dim = dims
-        last = command.args
-        for i, (a, p) in enumerate(zip(args, packed)):
-            if isinstance(p, array_t):
-                cmd.set_param_at_index_from_ctype(i, p)
+        last, where = command.args, command.where
+        for i, (spec, a) in enumerate(zip(specs, args)):
+            if spec is not None and isinstance(a, (torch.Tensor, np.ndarray)):
+                here = _where(a)
+                if a is not last[i] or here is None or here != where[i]:
+                    cmd.set_param_at_index_from_ctype(i, spec.descriptor(kernel, a, on_cuda))
+                    where[i] = here
             elif not _same(a, last[i]):
-                cmd.set_param_at_index(i, p)
+                cmd.set_param_at_index(i, a)
+                where[i] = None
             last[i] = a
     command.launch.launch(stream)

@@ -50,11 +50,16 @@ def test_replays_follow_every_change_of_arguments_and_dimensions(device):
         launch(_affine, (len(rows), cols), [points, torch.from_numpy(rows).to(device), scale, shift, out], device)
         host = out.cpu().numpy()
         np.testing.assert_allclose(host[:len(rows), :cols], _reference(points.cpu().numpy(), rows, scale, shift, cols),
-                                   rtol=1e-15)
+                                   rtol=1e-15, atol=1e-15)
         assert not host[len(rows):].any() and not host[:, cols:].any()     # nothing outside the launch's threads
-    points.mul_(2.0)                                                       # the same tensors, new values
-    launch(_affine, (6, 5), [points, torch.arange(6, device=device), 1.0, 1, out], device)
-    np.testing.assert_allclose(out.cpu().numpy(), _reference(points.cpu().numpy(), np.arange(6), 1.0, 1, 5), rtol=1e-15)
+    rows = torch.arange(6, device=device)
+    for change in (lambda: points.mul_(2.0),                                # the same tensor, new values
+                   lambda: points.set_(points.flip(0).contiguous()),        # ... moved to new memory
+                   lambda: points.transpose_(0, 1).transpose_(0, 1)[:3]):   # ... where it was: nothing
+        change()
+        launch(_affine, (6, 5), [points, rows, 1.0, 1, out], device)
+        np.testing.assert_allclose(out.cpu().numpy(), _reference(points.cpu().numpy(), np.arange(6), 1.0, 1, 5),
+                                   rtol=1e-15, atol=1e-15)
 
 
 def test_strided_views_numpy_arrays_and_warp_arrays_are_read_where_they_lie():

@@ -157,27 +157,26 @@ class ForwardModel:
 
     def predict_on_device(self, points, wind, hypotheses):
         """predict() over torch tensors on the model's device, without a transfer: points (W,N,3),
-        wind (W,3) or (W,N,3), hypotheses (W,H,3), any float dtype -> C (W,H,N) float64 tensor. The
-        kernel runs on torch's stream, in order with the torch work around it. Needs the "warp"
-        backend."""
+        wind (W,3) or (W,N,3), hypotheses (W,H,3), any float dtype (float64 read where it lies, strided
+        or not) -> C (W,H,N) float64 tensor. The kernel runs on torch's stream, in order with the torch
+        work around it. Needs the "warp" backend."""
         if self.cfg.backend != "warp":
             raise ConfigError(f"ForwardModel.predict_on_device needs backend 'warp' (got {self.cfg.backend!r})")
-        r, th = points.to(torch.float32), hypotheses.to(torch.float32)
-        u = wind.to(torch.float32)
+        r, u, th = (x.to(torch.float64) for x in (points, wind, hypotheses))
         if u.dim() == 2:
-            u = u[:, None, :].expand_as(r)
-        out = torch.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=torch.float32, device=r.device)
+            u = u[:, None, :].expand_as(r)                           # one wind a world: read in place
+        out = torch.empty((th.shape[0], th.shape[1], r.shape[1]), dtype=torch.float64, device=r.device)
         with self.scope():
-            launch(K.predict, out.shape, [r.contiguous(), u.contiguous(), th.contiguous(), self.params, out],
-                   self.device)
-        return out.to(torch.float64)
+            launch(K.predict, out.shape, [r, u, th, self.params, out], self.device)
+        return out
 
     def predict_uploaded(self, points, wind, hypotheses):
         """predict() of host arrays, left on the model's device: the three inputs in one upload, then
         predict_on_device -> C (W,H,N) float64 tensor. Needs the "warp" backend."""
         r, u, th = self._inputs(points, wind, hypotheses)
         n = r.shape[0] * r.shape[1]
-        packed = upload(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]), self.device)
+        packed = upload(np.concatenate([r.reshape(-1, 3), u.reshape(-1, 3), th.reshape(-1, 3)]).astype(np.float64),
+                        self.device)
         return self.predict_on_device(packed[:n].view(r.shape), packed[n:2 * n].view(r.shape),
                                       packed[2 * n:].view(th.shape))
 

@@ -129,11 +129,12 @@ def concentration(r: wp.vec3, u_raw: wp.vec3, theta: wp.vec3, m: PlumeParams) ->
 
 
 @wp.kernel
-def predict(points: wp.array2d(dtype=wp.vec3), wind: wp.array2d(dtype=wp.vec3),
-            hypotheses: wp.array2d(dtype=wp.vec3), m: PlumeParams, out: wp.array3d(dtype=float)):
-    """out[w, h, p] = C(points[w, p]; hypotheses[w, h]) in wind[w, p]."""
+def predict(points: wp.array2d(dtype=wp.vec3d), wind: wp.array2d(dtype=wp.vec3d),
+            hypotheses: wp.array2d(dtype=wp.vec3d), m: PlumeParams, out: wp.array3d(dtype=wp.float64)):
+    """out[w, h, p] = C(points[w, p]; hypotheses[w, h]) in wind[w, p], from the float64 inputs rounded
+    to float32 (as torch's .to(float32) rounds them)."""
     w, h, p = wp.tid()
-    out[w, h, p] = concentration(points[w, p], wind[w, p], hypotheses[w, h], m)
+    out[w, h, p] = wp.float64(concentration(wp.vec3(points[w, p]), wp.vec3(wind[w, p]), wp.vec3(hypotheses[w, h]), m))
 
 
 @wp.kernel
