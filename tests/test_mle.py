@@ -9,6 +9,7 @@ from gsl_mujoco.estimation import forward
 from gsl_mujoco.estimation import mle as mle_module
 from gsl_mujoco.estimation.forward import ForwardModel
 from gsl_mujoco.estimation.mle import MLE, ScoreMemo, centred, projected_correlation
+from gsl_mujoco.estimation.window_device import DeviceWindow
 
 PLUME = PlumeConfig()
 
@@ -88,9 +89,11 @@ def test_device_cache_of_predictions_scores_like_the_host_cache():
     pts = rng.uniform([40, 30, 2], [200, 100, 20], (W, N, 3))
     wind = rng.normal([1.5, 0.2, 0.0], 0.3, (W, N, 3))
     cache = model.cache((W, len(grid), N))
+    ring = DeviceWindow(W, N, "cpu")
     for j in range(N):                               # one new sample per step, as MLE.add
         rows = np.array([0, 2]) if j % 2 else np.arange(W)
-        model.predict_into(cache, rows, np.full(rows.size, j), pts[rows, j], wind[rows, j], model.vectors(grid))
+        samples = ring.write(rows, np.full(rows.size, j), np.zeros(rows.size), pts[rows, j], wind[rows, j])
+        model.predict_into(cache, samples, model.vectors(grid))
     Y = rng.uniform(0, 1e-3, (W, N))
     mask = np.arange(N)[None, :] < np.array([[N], [N - 5], [N]])
     rows = np.array([0, 2])

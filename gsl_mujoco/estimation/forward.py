@@ -229,28 +229,13 @@ class ForwardModel:
         with self.scope():
             return wp.zeros(shape, dtype=float, device=self.device)
 
-    def predict_into(self, cache: wp.array, rows, slots, points, wind, hypotheses: wp.array) -> None:
-        """cache[rows[i], h, slots[i]] = C(points[i]; hypotheses[h]) in wind[i]: points, wind (n,3),
-        rows, slots (n,) ints, either host arrays or device tensors (float32 and int32, as
-        DeviceWindow.write hands them over); hypotheses a device vec3 array (H,) (e.g. from self.vectors)."""
+    def predict_into(self, cache: wp.array, samples, hypotheses: wp.array) -> None:
+        """cache[row, h, slot] = C(r; hypotheses[h]) in wind u for the new samples (n, 9) float64 (row,
+        slot, y, r, u), a device tensor as DeviceWindow.write returns it; hypotheses a device vec3 array
+        (H,) (e.g. from self.vectors)."""
         with self.scope():
-            if torch.is_tensor(points):
-                inputs = [points.contiguous(), wind.contiguous(), hypotheses, rows, slots]
-            else:
-                inputs = self._uploaded_samples(rows, slots, points, wind, hypotheses)
-            launch(K.predict_into, (inputs[0].shape[0], hypotheses.shape[0]), inputs + [self.params, cache],
+            launch(K.predict_into, (samples.shape[0], hypotheses.shape[0]), [samples, hypotheses, self.params, cache],
                    self.device)
-
-    def _uploaded_samples(self, rows, slots, points, wind, hypotheses) -> list:
-        """predict_into's inputs from host arrays: one upload each for the floats and the ints."""
-        rows, slots = (np.asarray(a, dtype=np.int32).reshape(-1) for a in (rows, slots))
-        n = rows.size
-        pts, u = (np.asarray(a, dtype=np.float32) for a in (points, wind))
-        if pts.shape != (n, 3) or u.shape != (n, 3):
-            raise ValueError(f"points {pts.shape} and wind {u.shape} must be ({n}, 3)")
-        vectors = self._vec3(np.concatenate([pts, u]))
-        indices = wp.array(np.concatenate([rows, slots]), dtype=int, device=self.device)
-        return [vectors[:n], vectors[n:], hypotheses, indices[:n], indices[n:]]
 
     def cached_correlation(self, cache: wp.array, rows, window: wp.array, eps_mle: float,
                            nonnegative: bool, out: wp.array | None = None) -> wp.array:

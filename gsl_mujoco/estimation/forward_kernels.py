@@ -138,13 +138,15 @@ def predict(points: wp.array2d(dtype=wp.vec3d), wind: wp.array2d(dtype=wp.vec3d)
 
 
 @wp.kernel
-def predict_into(points: wp.array(dtype=wp.vec3), wind: wp.array(dtype=wp.vec3),
-                 hypotheses: wp.array(dtype=wp.vec3), rows: wp.array(dtype=int), slots: wp.array(dtype=int),
-                 m: PlumeParams, cache: wp.array3d(dtype=float)):
-    """cache[rows[i], h, slots[i]] = C(points[i]; hypotheses[h]) in wind[i]: one new sample's column
-    of a cache of predictions (the MLE's coarse grid, one slot per window sample)."""
+def predict_into(samples: wp.array2d(dtype=wp.float64), hypotheses: wp.array(dtype=wp.vec3), m: PlumeParams,
+                 cache: wp.array3d(dtype=float)):
+    """cache[row, h, slot] = C(r; hypotheses[h]) in wind u of each new sample samples[i] = (row, slot,
+    y, r, u) (DeviceWindow.write's rows; r and u rounded to float32): one new sample's column of a
+    cache of predictions (the MLE's coarse grid, one slot per window sample)."""
     i, h = wp.tid()
-    cache[rows[i], h, slots[i]] = concentration(points[i], wind[i], hypotheses[h], m)
+    r = wp.vec3(float(samples[i, 3]), float(samples[i, 4]), float(samples[i, 5]))
+    u = wp.vec3(float(samples[i, 6]), float(samples[i, 7]), float(samples[i, 8]))
+    cache[int(samples[i, 0]), h, int(samples[i, 1])] = concentration(r, u, hypotheses[h], m)
 
 
 @wp.func

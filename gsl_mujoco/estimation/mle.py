@@ -200,9 +200,8 @@ class MLE:
         self._detected[idx] += self._is_detection(y[idx]).astype(np.int64) - leaving
         self._y[idx, slot], self._r[idx, slot], self._u[idx, slot] = y[idx], r[idx], u[idx]
         if self._on_device:
-            new = self._device_window.write(idx, slot, y[idx], r[idx], u[idx])
-            self.forward.predict_into(self._a_coarse, new["rows"], new["slots"], new["points"], new["wind"],
-                                      self._grid)
+            samples = self._device_window.write(idx, slot, y[idx], r[idx], u[idx])
+            self.forward.predict_into(self._a_coarse, samples, self._grid)
         else:
             grid = np.broadcast_to(self.coarse_grid, (idx.size,) + self.coarse_grid.shape)
             self._a_coarse[idx, :, slot] = self.forward.predict(r[idx, None, :], u[idx], grid)[:, :, 0]

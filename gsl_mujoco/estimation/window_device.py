@@ -12,10 +12,21 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+import warp as wp
 
-from ..warp_util import upload
+from ..warp_launch import launch
+from ..warp_util import resolve_device, torch_stream, upload
 
 __all__ = ["DeviceWindow"]
+
+
+@wp.kernel
+def _write(samples: wp.array2d(dtype=wp.float64), ring: wp.array3d(dtype=wp.float64)):
+    """ring[row, slot] = (y, r, u) of each sample (row, slot, y, r, u)."""
+    i = wp.tid()
+    row, slot = int(samples[i, 0]), int(samples[i, 1])
+    for k in range(7):
+        ring[row, slot, k] = samples[i, 2 + k]
 
 
 class DeviceWindow:
@@ -23,6 +34,7 @@ class DeviceWindow:
 
     def __init__(self, nworld: int, window: int, device):
         self.device = torch.device(device)
+        self._warp_device = resolve_device(str(self.device))
         self.window = int(window)
         self._ring = torch.zeros((int(nworld), self.window, 7), dtype=torch.float64, device=self.device)
         self._cols = torch.arange(self.window, device=self.device)
@@ -31,17 +43,15 @@ class DeviceWindow:
         """Zero the worlds' samples, as MLE.reset zeroes the host's."""
         self._ring[upload(np.asarray(worlds, dtype=np.int64), self.device)] = 0.0
 
-    def write(self, rows: np.ndarray, slots: np.ndarray, y: np.ndarray, r: np.ndarray, u: np.ndarray) -> dict:
-        """Store sample (y[i], r[i], u[i]) in slot slots[i] of world rows[i], in one upload; -> the
-        uploaded rows, slots (int32), points and winds (float32 (n,3)) as device tensors, for the
-        forward model's predict_into."""
+    def write(self, rows: np.ndarray, slots: np.ndarray, y: np.ndarray, r: np.ndarray, u: np.ndarray):
+        """Store sample (y[i], r[i], u[i]) in slot slots[i] of world rows[i] (distinct worlds), in one
+        upload and one launch; -> the uploaded samples (n, 9) float64 (row, slot, y, r, u) as a device
+        tensor, for the forward model's predict_into."""
         packed = np.concatenate([np.asarray(rows, dtype=float)[:, None], np.asarray(slots, dtype=float)[:, None],
                                  np.asarray(y, dtype=float)[:, None], r, u], axis=1)
-        data = upload(packed, self.device)
-        index = data[:, :2].to(torch.int64)
-        self._ring[index[:, 0], index[:, 1]] = data[:, 2:]
-        return {"rows": index[:, 0].to(torch.int32), "slots": index[:, 1].to(torch.int32),
-                "points": data[:, 3:6].to(torch.float32), "wind": data[:, 6:9].to(torch.float32)}
+        samples = upload(packed, self.device)
+        launch(_write, len(packed), [samples, self._ring], self._warp_device, stream=torch_stream(self._warp_device))
+        return samples
 
     def search_window(self, rows: np.ndarray, filled: np.ndarray) -> torch.Tensor:
         """The window of ForwardModel.upload_window for the worlds rows (n,) with filled (n,) samples:
