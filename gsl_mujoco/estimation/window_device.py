@@ -29,6 +29,21 @@ def _write(samples: wp.array2d(dtype=wp.float64), ring: wp.array3d(dtype=wp.floa
         ring[row, slot, k] = samples[i, 2 + k]
 
 
+@wp.kernel
+def _newest(ring: wp.array3d(dtype=wp.float64), rows: wp.array(dtype=wp.int64), count: wp.array(dtype=wp.int64),
+            samples: wp.array3d(dtype=wp.float64), mask: wp.array2d(dtype=wp.bool)):
+    """samples[i, j] = the j-th of the newest samples.shape[1] samples of world rows[i], which holds
+    count[i] since its reset (oldest first, left-aligned; mask False past the filled ones)."""
+    i, j = wp.tid()
+    size, n = wp.int64(ring.shape[1]), wp.int64(samples.shape[1])
+    filled = wp.min(count[i], size)
+    col = wp.max(filled - n, wp.int64(0)) + wp.int64(j)
+    slot = int((count[i] - filled + wp.min(col, size - wp.int64(1))) % size)
+    for q in range(7):
+        samples[i, j, q] = ring[int(rows[i]), slot, q]
+    mask[i, j] = col < filled
+
+
 class DeviceWindow:
     """(W, N, 7) samples (y, r_x, r_y, r_z, u_x, u_y, u_z) on `device` (a torch device)."""
 
@@ -37,7 +52,7 @@ class DeviceWindow:
         self._warp_device = resolve_device(str(self.device))
         self.window = int(window)
         self._ring = torch.zeros((int(nworld), self.window, 7), dtype=torch.float64, device=self.device)
-        self._cols = torch.arange(self.window, device=self.device)
+        self._cols = torch.arange(self.window, device=self.device)                # search_window's mask
 
     def reset(self, worlds: np.ndarray) -> None:
         """Zero the worlds' samples, as MLE.reset zeroes the host's."""
@@ -69,13 +84,12 @@ class DeviceWindow:
     def newest(self, rows: np.ndarray, count: np.ndarray, n: int) -> dict:
         """MLE.newest on the device: the newest n (<= N) samples of the worlds rows (k,), which hold
         count (k,) samples since their reset, as device tensors 'y' (k,n), 'r' and 'wind' (k,n,3) and
-        'mask' (k,n) bool; the very values MLE.newest gathers on the host."""
-        k, N, n = len(rows), self.window, min(int(n), self.window)
+        'mask' (k,n) bool (views of one gather, a launch); the very values MLE.newest gathers on the
+        host."""
+        k, n = len(rows), min(int(n), self.window)
         index = upload(np.concatenate([rows, count]).astype(np.int64), self.device)
-        count_t = index[k:]
-        filled = count_t.clamp(max=N)
-        cols = (filled - n).clamp(min=0)[:, None] + self._cols[None, :n]
-        slots = ((count_t - filled)[:, None] + cols.clamp(max=N - 1)) % N
-        samples = self._ring[index[:k, None], slots]
-        return {"y": samples[:, :, 0], "r": samples[:, :, 1:4], "wind": samples[:, :, 4:7],
-                "mask": cols < filled[:, None]}
+        samples = torch.empty((k, n, 7), dtype=torch.float64, device=self.device)
+        mask = torch.empty((k, n), dtype=torch.bool, device=self.device)
+        launch(_newest, (k, n), [self._ring, index[:k], index[k:], samples, mask], self._warp_device,
+               stream=torch_stream(self._warp_device))
+        return {"y": samples[:, :, 0], "r": samples[:, :, 1:4], "wind": samples[:, :, 4:7], "mask": mask}
