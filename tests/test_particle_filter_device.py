@@ -163,11 +163,11 @@ def test_a_world_runs_the_same_whatever_the_others_do():
     np.testing.assert_array_equal(again.particles[1], start[1])
 
 
-def test_a_card_s_lanes_weigh_and_resample_as_one_lane():
-    """The weighing and resampling kernels with a card's block of PARTICLE_LANES lanes a world (run on
-    the CPU, whose Warp blocks honour block_dim): one lane's weights to float64 round-off and the same
-    resamplings, hence the same particles to round-off of the jitter's spread, through a run that
-    resamples often."""
+def test_a_card_s_lanes_weigh_resample_and_sum_as_one_lane():
+    """The weighing, resampling and moment kernels with a card's block of PARTICLE_LANES lanes a world
+    (run on the CPU, whose Warp blocks honour block_dim): one lane's weights to float64 round-off and
+    the same resamplings, hence the same particles to round-off of the jitter's spread, through a run
+    that resamples often; the estimate and entropy those of the weights and particles."""
     cfg = ParticleFilterConfig(particles=700)
     filters = [DeviceParticleFilter(cfg, PLUME, 2, seed=7) for _ in range(2)]
     filters[1]._lanes = PARTICLE_LANES
@@ -178,6 +178,11 @@ def test_a_card_s_lanes_weigh_and_resample_as_one_lane():
         np.testing.assert_array_equal(filters[1].resampled, filters[0].resampled)
         np.testing.assert_allclose(filters[1].weights, filters[0].weights, rtol=1e-12, atol=1e-300)
         resampled += int(filters[0].resampled.sum())
+        for pf in filters:
+            w, x = pf.weights, pf.particles
+            np.testing.assert_allclose(pf.estimate, np.einsum("wn,wnc->wc", w, x), rtol=1e-12)
+            np.testing.assert_allclose(pf.entropy, -np.sum(w * np.log(np.where(w > 0, w, 1.0)), axis=1),
+                                       rtol=1e-12, atol=1e-12)
     assert resampled >= 10
     np.testing.assert_allclose(filters[1].particles, filters[0].particles, rtol=1e-12)
 

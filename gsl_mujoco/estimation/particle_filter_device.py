@@ -116,6 +116,26 @@ def weigh(particles: wp.array2d(dtype=wp.vec3d), weights: wp.array2d(dtype=wp.fl
 
 
 @wp.kernel
+def moments(particles: wp.array2d(dtype=wp.vec3d), weights: wp.array2d(dtype=wp.float64),
+            out: wp.array2d(dtype=wp.float64)):
+    """out[w] = (sum_i w_i theta_i, -sum_i w_i ln w_i) of world w's ensemble (0 ln 0 = 0), a block of
+    lanes a world (launch_tiled; each lane every block_dim-th particle)."""
+    w, lane = wp.tid()
+    total = wp.vec3d()
+    entropy = wp.float64(0.0)
+    for k in range(lane, weights.shape[1], wp.block_dim()):
+        x = weights[w, k]
+        total += x * particles[w, k]
+        if x > wp.float64(0.0):
+            entropy -= x * wp.log(x)
+    sums = wp.vec4d(wp.tile_sum(wp.tile(total[0]))[0], wp.tile_sum(wp.tile(total[1]))[0],
+                    wp.tile_sum(wp.tile(total[2]))[0], wp.tile_sum(wp.tile(entropy))[0])
+    if lane == 0:
+        for c in range(4):
+            out[w, c] = sums[c]
+
+
+@wp.kernel
 def resample_rows(weights: wp.array2d(dtype=wp.float64), before: wp.array2d(dtype=wp.vec3d),
                   rows: wp.array(dtype=wp.int64), picks: wp.array2d(dtype=wp.int64),
                   jitter: wp.array2d(dtype=wp.vec3d), fresh: wp.array2d(dtype=wp.vec3d),
@@ -219,10 +239,11 @@ class DeviceParticleFilter:
         """(W,4): the estimate and the entropy, read back together once per change of the ensembles
         (update and reset clear them): the loop reads both every step."""
         if self._moments is None:
-            w = self._weights
-            est = torch.einsum("wn,wnc->wc", w, self._particles)
-            h = -torch.where(w > 0, w * torch.log(torch.where(w > 0, w, 1.0)), 0.0).sum(dim=1)
-            self._moments = torch.cat([est, h[:, None]], dim=1).cpu().numpy()
+            out = torch.empty((self.nworld, 4), dtype=torch.float64, device=self.dev)
+            with self.forward.scope():
+                launch(moments, self.nworld, [self._particles, self._weights, out], self.forward.device,
+                       block_dim=self._lanes)
+            self._moments = out.cpu().numpy()
         return self._moments
 
     @property
