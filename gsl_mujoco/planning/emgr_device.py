@@ -31,6 +31,19 @@ def _vec(a: wp.array2d(dtype=wp.float64), w: int, start: int) -> wp.vec3d:
 
 
 @wp.kernel
+def probe_points(packed: wp.array2d(dtype=wp.float64), steps: wp.array(dtype=wp.vec3d),
+                 offsets: wp.array(dtype=wp.vec3d), lo: wp.vec3d, hi: wp.vec3d, cand: wp.array2d(dtype=wp.vec3d),
+                 probes: wp.array2d(dtype=wp.vec3d)):
+    """Candidate j of drone w, r + steps[j] clipped to [lo, hi] (packed[w] = (r, ...)), and its six
+    probes, the candidate plus each offset (+eps e_i, then -eps e_i)."""
+    w, j = wp.tid()
+    x = wp.max(wp.min(_vec(packed, w, 0) + steps[j], hi), lo)
+    cand[w, j] = x
+    for k in range(6):
+        probes[w, 6 * j + k] = x + offsets[k]
+
+
+@wp.kernel
 def choose(c: wp.array3d(dtype=wp.float64), cand: wp.array3d(dtype=wp.float64), packed: wp.array2d(dtype=wp.float64),
            has_gramian: int, denom: wp.float64, gamma_w: wp.float64, eps_w: wp.float64, step_time: wp.float64,
            dt: wp.float64, v_max: wp.float64, lo: wp.vec3d, hi: wp.vec3d, index: wp.array2d(dtype=wp.float64),
@@ -88,9 +101,8 @@ class DeviceEMGRPlanner(EMGRPlanner):
         super().__init__(cfg, domain, flight_band)
         self.device = torch.device(device)
         on = lambda a: torch.as_tensor(a, dtype=torch.float64, device=self.device)
-        self._directions, self._lo_t, self._hi_t = on(self.directions), on(self.lo), on(self.hi)
-        self._offsets = on(_offsets(cfg.plan_eps))
-        self._lo_vec, self._hi_vec = wp.vec3d(*self.lo), wp.vec3d(*self.hi)      # choose's clip
+        self._steps, self._offsets = on(cfg.step_radius * self.directions), on(_offsets(cfg.plan_eps))
+        self._lo_vec, self._hi_vec = wp.vec3d(*self.lo), wp.vec3d(*self.hi)      # the domain's clip
 
     def velocity(self, conc_fn, r, theta_hat, gramian=None) -> np.ndarray:
         """v_emgr (W, 3) of EMGRPlanner.velocity; gramian (W, 3, 3) or None."""
@@ -105,19 +117,19 @@ class DeviceEMGRPlanner(EMGRPlanner):
                 raise ValueError(f"gramian has shape {g.shape}, expected ({n}, 3, 3)")
             host.append(g.reshape(n, 9))
         packed = upload(np.concatenate(host, axis=1).astype(np.float64), self.device)               # one upload
-        r_t, theta_t = packed[:, :3], packed[:, 3:6]
-        cand = torch.maximum(torch.minimum(r_t[:, None, :] + cfg.step_radius * self._directions, self._hi_t), self._lo_t)
-        m = cand.shape[1]
-        probes = (cand[:, :, None, :] + self._offsets).reshape(n, 6 * m, 3)
-        c = conc_fn(probes, theta_t[:, None, :]).reshape(n, m, 6).contiguous()
+        m = self._steps.shape[0]
         f64 = dict(dtype=torch.float64, device=self.device)
+        cand, probes = torch.empty((n, m, 3), **f64), torch.empty((n, 6 * m, 3), **f64)
+        device = wp.device_from_torch(self.device)
+        stream = torch_stream(device.alias)
+        launch(probe_points, (n, m), [packed, self._steps, self._offsets, self._lo_vec, self._hi_vec, cand, probes],
+               device, stream=stream)
+        c = conc_fn(probes, packed[:, None, 3:6]).view(n, m, 6)
         index, best, v = torch.empty((n, m), **f64), torch.empty(n, **f64), torch.empty((n, 3), **f64)
         choice = torch.empty(n, dtype=torch.int64, device=self.device)
         fallback = torch.empty(n, dtype=torch.bool, device=self.device)
-        if n:
-            device = wp.device_from_torch(self.device)
-            launch(choose, n, [c, cand.contiguous(), packed, int(gramian is not None), 4.0 * cfg.plan_eps * cfg.plan_eps,
-                               cfg.gamma_w, cfg.eps_w, cfg.lookahead * cfg.dt, cfg.dt, cfg.v_max, self._lo_vec,
-                               self._hi_vec, index, choice, best, fallback, v], device, stream=torch_stream(device.alias))
+        launch(choose, n, [c, cand, packed, int(gramian is not None), 4.0 * cfg.plan_eps * cfg.plan_eps, cfg.gamma_w,
+                           cfg.eps_w, cfg.lookahead * cfg.dt, cfg.dt, cfg.v_max, self._lo_vec, self._hi_vec, index,
+                           choice, best, fallback, v], device, stream=stream)
         self.choice, self.index, self.min_index, self.fallback = choice, index, best, fallback
         return v.cpu().numpy()
