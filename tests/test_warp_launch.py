@@ -108,3 +108,19 @@ def test_arguments_that_do_not_match_the_kernel_are_refused_by_name(index, bad, 
         launch(_affine, (2, 5), args, "cpu")
     for word in ["_affine", *words]:
         assert word in str(err.value)
+
+
+def test_a_replayed_launch_keeps_only_its_last_arguments_alive():
+    """The recorded launch holds the tensors of its last call (they may be in flight on a card), not
+    those of earlier calls: a tensor launched once and replaced is freed."""
+    import gc
+    import weakref
+
+    rows, out = torch.arange(2), torch.zeros((2, 5), dtype=torch.float64)
+    first = torch.zeros((2, 5, 3), dtype=torch.float64)
+    launch(_affine, (2, 5), [first, rows, 1.0, 0, out], "cpu")
+    gone = weakref.ref(first)
+    del first
+    launch(_affine, (2, 5), [torch.ones((2, 5, 3), dtype=torch.float64), rows, 1.0, 0, out], "cpu")
+    gc.collect()
+    assert gone() is None and torch.all(out == 6.0)
