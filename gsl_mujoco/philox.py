@@ -168,6 +168,7 @@ class Streams:
         if drawn:
             ends = np.cumsum([m for _, m in drawn]).tolist()
             stream = torch_stream(self.device)
+            # every world: the kernel reads no rows and writes no advanced calls (any int64 arrays do)
             index, advanced = (self.calls, self.calls) if every else (rows, torch.empty_like(rows))
             launch(_draw, (n, ends[-1]), [self.keys, self.calls, index, int(every), wp.vec4i(*(ends + [0] * 4)[:4]),
                                           wp.vec4i(*([int(kind == "normal") for kind, _ in drawn] + [0] * 4)[:4]),

@@ -44,8 +44,8 @@ import warp as wp
 
 from ..config import ConfigError, PlumeConfig
 from ..config.estimation import SOURCE_Z_MAX, ForwardConfig
-from ..warp_util import on_torch_stream, resolve_device, upload
 from ..warp_launch import launch
+from ..warp_util import on_torch_stream, resolve_device, upload
 from . import forward_kernels as K
 from . import forward_native
 
