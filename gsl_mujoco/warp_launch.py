@@ -3,7 +3,7 @@
 A batched step of a few worlds is bound by the host (PERFORMANCE.md, session 25): wp.launch spends
 ~15 us of Python a launch (module lookup, argument checks and packing), and a torch tensor wrapped
 as a wp.array (wp.from_torch) another ~10 us an argument. `launch` records each kernel's launch once
-per device and block size (Warp's wp.Launch), then replays it after setting only the arguments that
+per device, block size and thread (Warp's wp.Launch), then replays it after setting only the arguments that
 changed (a tensor that is the one of the last launch, where it lay then, is not looked at again); a
 torch tensor goes over as Warp's array descriptor, checked here against the kernel's argument type
 (dtype, dimensions, item shape, device), as wp.launch would check a wp.array. ~10 us a launch of
@@ -11,12 +11,14 @@ five arguments on this CPU, against ~80 through wp.from_torch wrappers (bench/RE
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import torch
 import warp as wp
 from warp._src.types import array_t
 
-_commands: dict = {}     # (kernel, device alias, block_dim) -> _Command
+_commands: dict = {}     # (kernel, device alias, block_dim, thread) -> _Command
 _specs: dict = {}        # kernel -> per argument, _ArraySpec or None (not an array)
 
 
@@ -98,7 +100,7 @@ def launch(kernel, dim, args, device, block_dim: int | None = None, stream=None)
     if len(args) != len(specs):
         raise TypeError(f"kernel {kernel.key} takes {len(specs)} arguments, {len(args)} given")
     on_cuda = device.is_cuda
-    key = (kernel, device.alias, block_dim)
+    key = (kernel, device.alias, block_dim, threading.get_ident())     # a thread's launches are its own
     command = _commands.get(key)
     if command is None:
         packed = [spec.descriptor(kernel, a, on_cuda) if spec is not None and isinstance(a, (torch.Tensor, np.ndarray))

@@ -124,3 +124,20 @@ def test_a_replayed_launch_keeps_only_its_last_arguments_alive():
     launch(_affine, (2, 5), [torch.ones((2, 5, 3), dtype=torch.float64), rows, 1.0, 0, out], "cpu")
     gc.collect()
     assert gone() is None and torch.all(out == 6.0)
+
+
+def test_threads_launching_one_kernel_do_not_share_its_arguments():
+    """Two threads replaying the same kernel with their own tensors each get their own results."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def run(k):
+        points = torch.full((4, 5, 3), float(k), dtype=torch.float64)
+        rows, out = torch.arange(4), torch.zeros((4, 5), dtype=torch.float64)
+        for _ in range(200):
+            launch(_affine, (4, 5), [points, rows, 1.0, 0, out], "cpu")
+            if not torch.all(out == 6.0 * k):
+                return False
+        return True
+
+    with ThreadPoolExecutor(2) as pool:
+        assert all(pool.map(run, [1, 2, 3, 4]))
