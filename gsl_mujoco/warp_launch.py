@@ -3,11 +3,12 @@
 A batched step of a few worlds is bound by the host (PERFORMANCE.md, session 25): wp.launch spends
 ~15 us of Python a launch (module lookup, argument checks and packing), and a torch tensor wrapped
 as a wp.array (wp.from_torch) another ~10 us an argument. `launch` records each kernel's launch once
-per device, block size and thread (Warp's wp.Launch), then replays it after setting only the arguments that
-changed (a tensor that is the one of the last launch, where it lay then, is not looked at again); a
-torch tensor goes over as Warp's array descriptor, checked here against the kernel's argument type
-(dtype, dimensions, item shape, device), as wp.launch would check a wp.array. ~10 us a launch of
-five arguments on this CPU, against ~80 through wp.from_torch wrappers (bench/README.md).
+per device, block size and thread (Warp's wp.Launch), then replays it after setting only the
+arguments that changed (a tensor that is the one of the last launch, where it lay then, is not
+looked at again); a torch tensor goes over as Warp's array descriptor, checked here against the
+kernel's argument type (dtype, dimensions, item shape, device), as wp.launch would check a wp.array.
+One launch of five arguments: ~8 us of host time on this CPU against ~68 through wp.from_torch
+wrappers, ~10 against ~57 on an H100's host (bench/launch_overhead.py).
 """
 from __future__ import annotations
 
