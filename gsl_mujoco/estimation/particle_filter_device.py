@@ -128,11 +128,12 @@ def moments(particles: wp.array2d(dtype=wp.vec3d), weights: wp.array2d(dtype=wp.
         total += x * particles[w, k]
         if x > wp.float64(0.0):
             entropy -= x * wp.log(x)
-    sums = wp.vec4d(wp.tile_sum(wp.tile(total[0]))[0], wp.tile_sum(wp.tile(total[1]))[0],
-                    wp.tile_sum(wp.tile(total[2]))[0], wp.tile_sum(wp.tile(entropy))[0])
+    est = wp.tile_sum(wp.tile(total), axis=1)
+    entropy = wp.tile_sum(wp.tile(entropy))[0]
     if lane == 0:
-        for c in range(4):
-            out[w, c] = sums[c]
+        for c in range(3):
+            out[w, c] = est[c]
+        out[w, 3] = entropy
 
 
 @wp.kernel

@@ -1,8 +1,8 @@
 """The EMGR planner of Eq. (planner_phi) on the forward model's device ("warp" backend).
 
-EMGRPlanner.velocity (emgr.py) step for step: the candidates and their probes as torch work, the
-probes' concentrations in one forward call (ForwardModel.predict_on_device), and then one Warp
-kernel, a thread per drone (choose): the planning sensitivities psi of Eq. (planner_phi), the
+EMGRPlanner.velocity (emgr.py) step for step: the candidates and their probes in one Warp kernel
+(probe_points), the probes' concentrations in one forward call (ForwardModel.predict_on_device), and
+then one Warp kernel, a thread per drone (choose): the planning sensitivities psi of Eq. (planner_phi), the
 Gramians A_j = gamma_w W_k + psi_j psi_j^T / (4 eps^2), their smallest eigenvalues (sym3.py, Jacobi
 where the host planner calls LAPACK), and the choice with its ties and fallback; the drones'
 velocities are what comes back. For the same inputs the velocities are the host planner's up to
@@ -44,13 +44,14 @@ def probe_points(packed: wp.array2d(dtype=wp.float64), steps: wp.array(dtype=wp.
 
 
 @wp.kernel
-def choose(c: wp.array3d(dtype=wp.float64), cand: wp.array3d(dtype=wp.float64), packed: wp.array2d(dtype=wp.float64),
+def choose(c: wp.array3d(dtype=wp.float64), cand: wp.array2d(dtype=wp.vec3d), packed: wp.array2d(dtype=wp.float64),
            has_gramian: int, denom: wp.float64, gamma_w: wp.float64, eps_w: wp.float64, step_time: wp.float64,
            dt: wp.float64, v_max: wp.float64, lo: wp.vec3d, hi: wp.vec3d, index: wp.array2d(dtype=wp.float64),
            choice: wp.array(dtype=wp.int64), min_index: wp.array(dtype=wp.float64),
            fallback: wp.array(dtype=wp.bool), v: wp.array2d(dtype=wp.float64)):
     """EMGRPlanner.velocity's choice for drone w: c (n, M, 6) the concentrations at each candidate's
-    probes (+eps e_i, then -eps e_i), cand (n, M, 3), packed[w] = (r, theta_hat[, W_k row-major])."""
+    probes (+eps e_i, then -eps e_i), cand (n, M) (probe_points'), packed[w] = (r, theta_hat[, W_k
+    row-major])."""
     w = wp.tid()
     g = wp.mat33d()
     if has_gramian != 0:
@@ -79,7 +80,7 @@ def choose(c: wp.array3d(dtype=wp.float64), cand: wp.array3d(dtype=wp.float64), 
             top = info
             pick = j
     r = _vec(packed, w, 0)
-    step = (wp.vec3d(cand[w, pick, 0], cand[w, pick, 1], cand[w, pick, 2]) - r) / step_time
+    step = (cand[w, pick] - r) / step_time
     home = most <= eps_w
     if home:                                           # no sensitivity anywhere: toward theta_hat
         step = (wp.min(wp.max(_vec(packed, w, 3), lo), hi) - r) / dt
