@@ -15,6 +15,7 @@ import time
 import torch
 import warp as wp
 
+from gsl_mujoco.config import ConfigError
 from gsl_mujoco.warp_launch import launch
 from gsl_mujoco.warp_util import device_sync, resolve_device
 
@@ -40,13 +41,16 @@ def per_call(fn, calls: int, sync) -> float:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--device", default="cpu")
-    parser.add_argument("--calls", type=int, default=20000)
+    parser = argparse.ArgumentParser(description="The host's microseconds per launch of one small kernel, four ways (JSON).")
+    parser.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    parser.add_argument("--calls", type=int, default=20000, help="launches timed per way")
     args = parser.parse_args()
     if args.calls < 1:
         parser.error(f"--calls {args.calls}: give at least 1")
-    device = resolve_device(args.device)
+    try:
+        device = resolve_device(args.device)
+    except ConfigError as error:
+        parser.error(f"--device: {error}")
     dev = torch.device(device)
     points = torch.zeros((16, 4, 3), dtype=torch.float64, device=dev)
     rows = torch.arange(16, device=dev)
